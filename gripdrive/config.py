@@ -1,0 +1,189 @@
+"""Every setting as a pydantic model, loadable from TOML; one ConfigError line for anything wrong.
+
+The models validate and document; the runtime objects (TaskSpec, AgentConfig, ...) stay plain dataclasses
+so the embeddable learner never needs pydantic.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from .learner import AgentConfig
+from .task import TaskSpec
+
+PositiveFloat = Annotated[float, Field(gt=0)]
+
+
+class ConfigError(Exception):
+    """A setting is wrong. ``str()`` is one line naming the field."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class TaskSettings(_Section):
+    grip_widths_mm: list[PositiveFloat] = Field(default=[30.0, 50.0, 70.0, 90.0], min_length=1,
+                                                description="preset opening of each grip, mm")
+    grip_stroke_mm: PositiveFloat = Field(45.0, description="how far a grip closes from its opening, mm")
+    object_sizes_mm: list[PositiveFloat] = Field(default=[40.0, 85.0], min_length=1,
+                                                 description="width of each object class, mm")
+    positions: int = Field(5, ge=1, le=100, description="steps from the station to the object")
+    press_reward: float = Field(-1.0, le=0, description="reward per explicit press")
+    step_reward: float = Field(0.0, le=0, description="optional per-step cost (0 = off, the seed)")
+    completion_reward: float = 0.0
+    max_steps: int = Field(200, ge=1, description="ticks before an episode is truncated")
+
+    def spec(self) -> TaskSpec:
+        return TaskSpec(tuple(self.grip_widths_mm), self.grip_stroke_mm, tuple(self.object_sizes_mm),
+                        self.positions, self.press_reward, self.step_reward, self.completion_reward,
+                        self.max_steps)
+
+
+class LearnerSettings(_Section):
+    features: Literal["siv", "baseline", "nosiv"] = "siv"
+    alpha: float = Field(0.5, gt=0, le=1, description="step size on Q(s,a) (divided over active features)")
+    gamma: float = Field(1.0, ge=0, le=1)
+    lam: float = Field(0.0, ge=0, le=1, description="trace decay lambda")
+    epsilon: float = Field(0.1, ge=0, le=1)
+    policy: Literal["egreedy", "softmax"] = "egreedy"
+    temperature: PositiveFloat = 0.1
+    trace: Literal["accumulating", "replacing", "true_online"] = "accumulating"
+    q_learning: bool = False
+    numtilings: int = Field(8, ge=1, le=64)
+    table_size: int = Field(512, ge=8, le=1 << 20)
+    alpha_per_feature: bool = True
+
+    def agent_config(self, n_actions: int, seed: int) -> AgentConfig:
+        return AgentConfig(n_actions=n_actions, features=self.features, alpha=self.alpha, gamma=self.gamma,
+                           lam=self.lam, epsilon=self.epsilon, policy=self.policy,
+                           temperature=self.temperature, trace=self.trace, q_learning=self.q_learning,
+                           numtilings=self.numtilings, table_size=self.table_size,
+                           alpha_per_feature=self.alpha_per_feature, seed=seed)
+
+
+class ClassifierSettings(_Section):
+    """Hand roll → thumbs up / down. Defaults: right hand, Leap convention (thumbs up at -90°)."""
+
+    up_min_deg: float = Field(-135.0, ge=-180, le=180)
+    up_max_deg: float = Field(-45.0, ge=-180, le=180)
+    down_min_deg: float = Field(45.0, ge=-180, le=180)
+    down_max_deg: float = Field(135.0, ge=-180, le=180)
+    hysteresis_deg: float = Field(10.0, ge=0, le=45)
+    min_confidence: float = Field(0.3, ge=0, le=1)
+    stale_after_s: PositiveFloat = Field(0.25, description="no fresh sample for this long → UNKNOWN")
+
+    @model_validator(mode="after")
+    def _ordered(self) -> ClassifierSettings:
+        if not self.up_min_deg < self.up_max_deg:
+            raise ValueError("up_min_deg must be below up_max_deg")
+        if not self.down_min_deg < self.down_max_deg:
+            raise ValueError("down_min_deg must be below down_max_deg")
+        return self
+
+
+class UserSettings(_Section):
+    """The simulated user (sim_devices.user)."""
+
+    preference: list[int] | None = Field(None, description="grip index per object class; None = random")
+    gesture_delay_ticks: tuple[int, int] = Field((1, 3), description="uniform range, inclusive")
+    press_delay_ticks: tuple[int, int] = Field((2, 4), description="uniform range, inclusive")
+    gesture_error_rate: float = Field(0.05, ge=0, le=1)
+    dropout_rate: float = Field(0.02, ge=0, le=1, description="chance per tick the hand is out of view")
+    roll_noise_deg: float = Field(8.0, ge=0, le=90)
+    press_miss_rate: float = Field(0.0, ge=0, le=1, description="chance the user forgets to press")
+    change_at_episode: int | None = Field(None, ge=0, description="episode at which preference changes")
+    changed_preference: list[int] | None = None
+
+    @model_validator(mode="after")
+    def _ranges(self) -> UserSettings:
+        for name in ("gesture_delay_ticks", "press_delay_ticks"):
+            lo, hi = getattr(self, name)
+            if not 0 <= lo <= hi:
+                raise ValueError(f"{name} must be 0 <= low <= high")
+        return self
+
+
+class LoopSettings(_Section):
+    rate_hz: float = Field(10.0, gt=0, le=1000)
+    command_timeout_s: PositiveFloat = 0.5
+    log_ticks: bool = False
+
+
+class CanSettings(_Section):
+    interface: str = "socketcan"
+    channel: str = "vcan0"
+    bitrate: Literal[500_000, 1_000_000] = 1_000_000
+    node_id: int = Field(1, ge=1, le=15)
+    command_timeout_s: PositiveFloat = 0.05
+    retries: int = Field(3, ge=0, le=10)
+    heartbeat_timeout_s: PositiveFloat = 0.25
+
+
+class SensorSettings(_Section):
+    leap_url: str = "ws://127.0.0.1:6437/v6.json"
+    hand: Literal["right", "left"] = "right"
+    serial_port: str = "/dev/ttyACM0"
+    serial_baudrate: int = Field(115200, gt=0)
+
+
+class Settings(_Section):
+    task: TaskSettings = TaskSettings()
+    learner: LearnerSettings = LearnerSettings()
+    classifier: ClassifierSettings = ClassifierSettings()
+    user: UserSettings = UserSettings()
+    loop: LoopSettings = LoopSettings()
+    can: CanSettings = CanSettings()
+    sensor: SensorSettings = SensorSettings()
+
+    @model_validator(mode="after")
+    def _consistent(self) -> Settings:
+        n_grips, n_objects = len(self.task.grip_widths_mm), len(self.task.object_sizes_mm)
+        for name in ("preference", "changed_preference"):
+            pref = getattr(self.user, name)
+            if pref is None:
+                continue
+            if len(pref) != n_objects or not all(0 <= g < n_grips for g in pref):
+                raise ValueError(f"user.{name} needs one grip index in 0..{n_grips - 1} per object class "
+                                 f"({n_objects})")
+        return self
+
+
+def format_validation_error(err: ValidationError, prefix: str = "") -> str:
+    first = err.errors()[0]
+    loc = ".".join(str(p) for p in (*([prefix] if prefix else []), *first["loc"]))
+    msg = first["msg"].removeprefix("Value error, ")
+    got = first.get("input")
+    shown = "" if isinstance(got, dict) or got is None else f" (got {got!r})"
+    return f"{loc or 'config'}: {msg}{shown}"
+
+
+def parse_settings(data: dict[str, Any]) -> Settings:
+    try:
+        return Settings.model_validate(data)
+    except ValidationError as e:
+        raise ConfigError(format_validation_error(e)) from None
+
+
+def load_settings(path: str | Path | None, overrides: dict[str, dict[str, Any]] | None = None) -> Settings:
+    """Settings from a TOML file (or defaults), with per-section overrides from the command line."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ConfigError(f"{p}: no such config file") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise ConfigError(f"{p}: cannot read ({e})") from None
+        except tomllib.TOMLDecodeError as e:
+            raise ConfigError(f"{p}: not valid TOML ({e})") from None
+    for section, values in (overrides or {}).items():
+        if not isinstance(data.get(section, {}), dict):
+            raise ConfigError(f"{section}: must be a table")
+        data[section] = {**data.get(section, {}), **values}
+    return parse_settings(data)

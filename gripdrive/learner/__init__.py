@@ -1,0 +1,31 @@
+"""The embeddable grip-preference learner: numpy and the standard library only.
+
+A firmware host runs it inside its own loop::
+
+    from gripdrive.learner import AgentConfig, SarsaAgent, save, load
+    agent = SarsaAgent(AgentConfig(n_actions=6, features="siv"))
+    action = agent.start(obs, mask)          # obs: {"grip_width_mm": .., "hand_state": ..}
+    action = agent.step(reward, obs, mask)   # every tick
+    agent.end(reward)                        # on a held grasp
+"""
+
+from .agent import AgentConfig, SarsaAgent
+from .features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, FeatureSet
+from .persistence import LearnerFileError, load, save
+from .tiles import IndexHashTable, TileCoder, tiles
+
+__all__ = [
+    "FEATURE_SETS",
+    "GRIP_WIDTH",
+    "HAND_STATE",
+    "OBJECT_SIZE",
+    "AgentConfig",
+    "FeatureSet",
+    "IndexHashTable",
+    "LearnerFileError",
+    "SarsaAgent",
+    "TileCoder",
+    "load",
+    "save",
+    "tiles",
+]

@@ -1,0 +1,240 @@
+"""SARSA(λ) over tile-coded features, with an RL-Glue face: ``start``, ``step``, ``end``.
+
+Q(s, a) = sum of w[i, a] over the active features i of s (one tile per tiling, plus the bias row).
+
+Step size: ``alpha`` is the step on Q(s, a) as a whole. Each update moves every active weight by
+``alpha / n_active`` (n_active = numtilings + bias), so one update moves Q(s, a) by ``alpha`` times the
+TD error — the usual "α divided by the number of tilings" convention, which the seed does not state.
+Set ``alpha_per_feature=False`` to use ``alpha`` on each weight directly (then Q moves n_active × alpha).
+
+Traces (``trace``): ``accumulating`` (z ← γλz + x), ``replacing`` (z ← γλz, then z = 1 on active
+features) and ``true_online`` (van Seijen & Sutton 2014; Sutton & Barto 2018, §12.8 with binary features).
+With λ = 0 all three reduce to one-step Sarsa and no trace array is kept.
+
+``q_learning=True`` bootstraps from the best available next action (Watkins: traces are cut after an
+exploratory action).
+"""
+
+from __future__ import annotations
+
+import operator
+import random
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from . import policies
+from .features import FeatureSet
+from .tiles import TileCoder
+
+TraceKind = Literal["accumulating", "replacing", "true_online"]
+PolicyKind = Literal["egreedy", "softmax"]
+
+
+@dataclass(frozen=True)
+class AgentConfig:
+    """Everything that defines an agent; the seed's defaults."""
+
+    n_actions: int
+    features: str = "siv"
+    alpha: float = 0.5
+    gamma: float = 1.0
+    lam: float = 0.0
+    epsilon: float = 0.1
+    policy: PolicyKind = "egreedy"
+    temperature: float = 0.1
+    trace: TraceKind = "accumulating"
+    q_learning: bool = False
+    numtilings: int = 8
+    table_size: int = 512
+    alpha_per_feature: bool = True
+    bias: bool = True
+    tile_widths: dict[str, float] = field(default_factory=dict)
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        checks = [
+            (self.n_actions >= 1, "n_actions must be >= 1"),
+            (self.alpha > 0, "alpha must be > 0"),
+            (0.0 <= self.gamma <= 1.0, "gamma must be in [0, 1]"),
+            (0.0 <= self.lam <= 1.0, "lam must be in [0, 1]"),
+            (0.0 <= self.epsilon <= 1.0, "epsilon must be in [0, 1]"),
+            (self.temperature > 0, "temperature must be > 0"),
+            (self.policy in ("egreedy", "softmax"), f"unknown policy {self.policy!r}"),
+            (self.trace in ("accumulating", "replacing", "true_online"), f"unknown trace {self.trace!r}"),
+            (self.numtilings >= 1, "numtilings must be >= 1"),
+            (self.table_size >= self.numtilings, "table_size must be >= numtilings"),
+        ]
+        for ok, message in checks:
+            if not ok:
+                raise ValueError(message)
+        FeatureSet.named(self.features, self.tile_widths, self.bias)  # validates the name and widths
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class SarsaAgent:
+    """The grip-preference learner. Not thread-safe; one call at a time from the host's loop.
+
+    ``weights[a, i]`` is the weight of feature ``i`` for action ``a`` (action-major, so one action's
+    weights are a contiguous row: the hot path reads and writes rows with ``take`` / ``add.at``).
+    """
+
+    def __init__(self, config: AgentConfig) -> None:
+        self.config = config
+        self.features = FeatureSet.named(config.features, config.tile_widths, config.bias)
+        self.coder = TileCoder(config.numtilings, config.table_size)
+        rows = config.table_size + (1 if config.bias else 0)
+        self.weights = np.zeros((config.n_actions, rows), dtype=np.float64)
+        self.traces: np.ndarray | None = (
+            np.zeros_like(self.weights) if config.lam > 0.0 else None
+        )
+        n_active = config.numtilings + (1 if config.bias else 0)
+        self.step_size = config.alpha / n_active if config.alpha_per_feature else config.alpha
+        self.rng = random.Random(config.seed)
+        self._ones = np.ones(n_active)
+        self._bias_row = np.array([config.table_size], dtype=np.intp)
+        self._read_obs = operator.itemgetter(*self.features.fields)
+        # Raw observation values -> active feature indices; exact, because tile indices never move.
+        self._x_cache: dict[Any, np.ndarray] = {}
+        self._mask_cache: dict[Any, list[int]] = {}
+        # In-episode state: features and action of the last step, and true online's Q_old.
+        self.last_features: np.ndarray | None = None
+        self.last_action: int | None = None
+        self.q_old = 0.0
+        self.episodes = 0
+        self.steps = 0
+
+    # ----- the RL-Glue face ---------------------------------------------------------------------------
+    def start(self, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
+        """Begin an episode; returns the first action (one the mask allows)."""
+        if self.traces is not None:
+            self.traces.fill(0.0)
+        x = self.active_features(obs)
+        action = self._select(self._q_all(x), mask)
+        self.last_features, self.last_action, self.q_old = x, action, 0.0
+        return action
+
+    def step(self, reward: float, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
+        """Learn from ``reward`` for the last action, then choose the next action in ``obs``."""
+        x_prev, a_prev = self._require_episode()
+        x = self.active_features(obs)
+        q_next_all = self._q_all(x)
+        action = self._select(q_next_all, mask)
+        greedy_taken = True
+        if self.config.q_learning:
+            allowed = self._allowed(mask)
+            q_next = max(q_next_all[a] for a in allowed)
+            greedy_taken = q_next_all[action] == q_next
+        else:
+            q_next = q_next_all[action]
+        self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
+        if not greedy_taken and self.traces is not None:
+            self.traces.fill(0.0)
+        self.last_features, self.last_action = x, action
+        self.steps += 1
+        return action
+
+    def end(self, reward: float) -> None:
+        """The episode reached a terminal state after the last action, with this final reward."""
+        x_prev, a_prev = self._require_episode()
+        self._update(x_prev, a_prev, reward, 0.0, 0.0)
+        self._finish()
+
+    def truncate(self, reward: float, obs: Mapping[str, float]) -> None:
+        """The episode was cut off (time limit) in a non-terminal state: bootstrap from its greedy value."""
+        x_prev, a_prev = self._require_episode()
+        q_next = max(self._q_all(self.active_features(obs)))
+        self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
+        self._finish()
+
+    # ----- queries --------------------------------------------------------------------------------------
+    def active_features(self, obs: Mapping[str, float]) -> np.ndarray:
+        """Indices of the active features (one tile per tiling, then the bias row)."""
+        try:
+            key = self._read_obs(obs)
+        except KeyError as e:
+            raise KeyError(f"observation lacks {e.args[0]!r}, needed by feature set "
+                           f"{self.features.name!r}") from None
+        x = self._x_cache.get(key)
+        if x is None:
+            idx = self.coder.indices(self.features.encode(obs))
+            x = np.concatenate((idx, self._bias_row)) if self.config.bias else idx
+            if len(self._x_cache) >= 4096:
+                self._x_cache.clear()
+            self._x_cache[key] = x
+        return x
+
+    def q_values(self, obs: Mapping[str, float]) -> np.ndarray:
+        return np.array(self._q_all(self.active_features(obs)))
+
+    def greedy_action(self, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
+        allowed = policies.allowed_actions(mask, self.config.n_actions)
+        return policies.greedy(self._q_all(self.active_features(obs)), allowed, self.rng)
+
+    def state_nbytes(self) -> int:
+        """Bytes of learned state: weights, traces and the tile table (coordinates + indices as int64)."""
+        n = self.weights.nbytes + (self.traces.nbytes if self.traces is not None else 0)
+        coords = len(self.features.fields) + 1
+        return n + len(self.coder.iht) * (coords + 1) * 8
+
+    def forget_feature_cache(self) -> None:
+        """Drop memoised feature indices (call after replacing the tile table)."""
+        self._x_cache.clear()
+
+    # ----- internals ------------------------------------------------------------------------------------
+    def _require_episode(self) -> tuple[np.ndarray, int]:
+        if self.last_features is None or self.last_action is None:
+            raise RuntimeError("step()/end() called before start()")
+        return self.last_features, self.last_action
+
+    def _finish(self) -> None:
+        self.last_features, self.last_action, self.q_old = None, None, 0.0
+        self.episodes += 1
+
+    def _q_all(self, x: np.ndarray) -> list[float]:
+        return self.weights.take(x, axis=1).dot(self._ones).tolist()
+
+    def _allowed(self, mask: Sequence[bool] | Sequence[int]) -> list[int]:
+        key = (mask.dtype.str, mask.shape, mask.tobytes()) if isinstance(mask, np.ndarray) else tuple(mask)
+        allowed = self._mask_cache.get(key)
+        if allowed is None:
+            allowed = policies.allowed_actions(mask, self.config.n_actions)
+            self._mask_cache[key] = allowed  # at most 2**n_actions entries
+        return allowed
+
+    def _select(self, q: list[float], mask: Sequence[bool] | Sequence[int]) -> int:
+        cfg = self.config
+        allowed = self._allowed(mask)
+        if cfg.policy == "softmax":
+            return policies.softmax(q, allowed, cfg.temperature, self.rng)
+        return policies.epsilon_greedy(q, allowed, cfg.epsilon, self.rng)
+
+    def _update(self, x: np.ndarray, a: int, reward: float, discounted_next: float, q_next: float) -> None:
+        """One TD update of Q(x, a) toward ``reward + discounted_next``."""
+        z, cfg = self.traces, self.config
+        row = self.weights[a]
+        q = float(row.take(x).dot(self._ones))
+        delta = reward + discounted_next - q
+        alpha = self.step_size
+        if z is None:  # λ = 0: every trace kind is one-step Sarsa
+            np.add.at(row, x, alpha * delta)  # add.at: hashed tiles of a full table may repeat an index
+            return
+        gl = cfg.gamma * cfg.lam
+        if cfg.trace == "true_online":
+            z_dot_x = float(z[a].take(x).sum())
+            z *= gl
+            np.add.at(z[a], x, 1.0 - alpha * gl * z_dot_x)
+            self.weights += alpha * (delta + q - self.q_old) * z
+            np.add.at(row, x, -alpha * (q - self.q_old))
+            self.q_old = q_next
+        else:
+            z *= gl
+            if cfg.trace == "replacing":
+                z[a, x] = 1.0
+            else:
+                np.add.at(z[a], x, 1.0)
+            self.weights += alpha * delta * z
