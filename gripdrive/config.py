@@ -30,7 +30,7 @@ class TaskSettings(_Section):
     grip_widths_mm: list[PositiveFloat] = Field(default=[30.0, 50.0, 70.0, 90.0], min_length=1,
                                                 description="preset opening of each grip, mm")
     grip_stroke_mm: PositiveFloat = Field(45.0, description="how far a grip closes from its opening, mm")
-    object_sizes_mm: list[PositiveFloat] = Field(default=[40.0, 85.0], min_length=1,
+    object_sizes_mm: list[PositiveFloat] = Field(default=[40.0, 80.0], min_length=1,
                                                  description="width of each object class, mm")
     positions: int = Field(5, ge=1, le=100, description="steps from the station to the object")
     press_reward: float = Field(-1.0, le=0, description="reward per explicit press")

@@ -40,7 +40,7 @@ class TaskSpec:
     grip_widths_mm: tuple[float, ...] = (30.0, 50.0, 70.0, 90.0)
     # A grip opens to its width and closes at most this far: it holds objects in (width - stroke, width).
     grip_stroke_mm: float = 45.0
-    object_sizes_mm: tuple[float, ...] = (40.0, 85.0)
+    object_sizes_mm: tuple[float, ...] = (40.0, 80.0)
     positions: int = 5  # K: steps from the station (0) to the object (K)
     press_reward: float = -1.0
     step_reward: float = 0.0

@@ -1,0 +1,82 @@
+"""Episode bookkeeping over a device's state: the task phase, the mask, rewards, termination.
+
+The device reports where the hand is (position, grip, grasp); the user's presses arrive separately. The
+tracker combines the two under the task rules (``gripdrive.task``), so the control loop, the Gymnasium env
+and the experiments share one reading of "what may the learner do now, and what did that earn".
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+from .devices.base import Command, CommandKind, DeviceState, Direction, GraspState
+from .learner.features import GRIP_WIDTH, HAND_STATE, OBJECT_SIZE
+from .task import Phase, Task, TaskState
+
+
+@dataclass(frozen=True)
+class Observed:
+    mask: list[bool]
+    reward: float
+    terminal: bool
+    truncated: bool
+    presses: int
+
+
+class EpisodeTracker:
+    def __init__(self, task: Task) -> None:
+        self.task = task
+        self.state: TaskState = task.reset(0)
+        self.total_reward = 0.0
+
+    def begin(self, object_class: int) -> None:
+        self.state = self.task.reset(object_class)
+        self.total_reward = 0.0
+
+    def acted(self) -> None:
+        """One action was sent to the device."""
+        self.state = replace(self.state, steps=self.state.steps + 1)
+
+    def observe(self, device: DeviceState, presses: int) -> Observed:
+        """Fold the device's new state and this tick's presses into the episode."""
+        before = self.state
+        phase = before.phase
+        if device.grasp is GraspState.HELD:
+            phase = Phase.GRASPED
+        elif device.grasp is GraspState.FAILED:
+            phase = Phase.RETURNING
+        elif device.position == 0:
+            phase = Phase.STATION
+        elif phase is Phase.STATION:
+            phase = Phase.MOVING
+        held = True if device.grasp is GraspState.HELD else (
+            False if device.grasp is GraspState.FAILED else before.grasp_held)
+        after = replace(before, position=device.position, grip=device.grip, phase=phase, grasp_held=held)
+        for _ in range(presses):
+            after = self.task.press(after)
+        reward = self.task.reward(before, after, presses)
+        self.state = after
+        self.total_reward += reward
+        truncated = not after.terminal and after.steps >= self.task.spec.max_steps
+        return Observed(self.task.mask(after), reward, after.terminal, truncated, presses)
+
+    def features(self, hand_state: int) -> dict[str, float]:
+        """The observation every feature set draws from (the learner picks its fields)."""
+        spec, s = self.task.spec, self.state
+        return {
+            GRIP_WIDTH: 0.0 if s.grip is None else spec.grip_widths_mm[s.grip],
+            OBJECT_SIZE: spec.object_sizes_mm[s.object_class],
+            HAND_STATE: float(hand_state),
+        }
+
+
+def action_command(task: Task, action: int) -> Command:
+    """The one device command that carries out a learner action."""
+    spec = task.spec
+    if 0 <= action < spec.n_grips:
+        return Command(CommandKind.SELECT_GRIP, action)
+    if action == spec.toward_object:
+        return Command(CommandKind.STEP, int(Direction.TOWARD_OBJECT))
+    if action == spec.toward_station:
+        return Command(CommandKind.STEP, int(Direction.TOWARD_STATION))
+    raise ValueError(f"action {action} is not one of the {spec.n_actions} actions")

@@ -1,0 +1,17 @@
+"""Gesture sensors (implicit feedback) and explicit-feedback channels."""
+
+from .base import (
+    CombinedFeedback,
+    ExplicitFeedback,
+    GestureSensor,
+    HandSample,
+    HandState,
+    Press,
+    PressQueue,
+    RollClassifier,
+    SensorError,
+    wrap_deg,
+)
+
+__all__ = ["CombinedFeedback", "ExplicitFeedback", "GestureSensor", "HandSample", "HandState", "Press",
+           "PressQueue", "RollClassifier", "SensorError", "wrap_deg"]

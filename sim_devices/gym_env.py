@@ -1,0 +1,129 @@
+"""A Gymnasium env over the task, the simulated hand and the simulated user: bring your own agent.
+
+    import gymnasium as gym
+    env = gym.make("sim_devices.gym_env:gripdrive/GripSelect-v0", features="siv")
+    obs, info = env.reset(seed=0)          # info["action_mask"]: int8, 1 = available
+    obs, reward, terminated, truncated, info = env.step(action)
+
+Observations are the feature set's fields in their units (grip width mm, object size mm, hand state -1/0/1;
+no bias: add your own). An action the mask forbids is not carried out: the step costs a tick, earns the
+step reward and sets ``info["invalid_action"]``. The user's gestures pass through the real RollClassifier
+on a virtual 10 Hz clock.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from gripdrive.devices.base import CommandRejected
+from gripdrive.episode import EpisodeTracker, action_command
+from gripdrive.learner.features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE
+from gripdrive.sensing.base import RollClassifier
+from gripdrive.task import Task, TaskSpec
+
+from .hand import SimHand, make_arm
+from .user import SimulatedUser, UserProfile
+
+ENV_ID = "gripdrive/GripSelect-v0"
+
+
+class GripSelectEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(self, features: str = "siv", spec: TaskSpec | None = None, profile: UserProfile | None = None,
+                 preference: tuple[int, ...] | None = None, backend: str = "pybullet",
+                 tick_s: float = 0.1, render_mode: str | None = None) -> None:
+        if features not in FEATURE_SETS:
+            raise ValueError(f"unknown feature set {features!r}")
+        self.task_spec = spec or TaskSpec()
+        self.task = Task(self.task_spec)
+        self.fields = FEATURE_SETS[features]
+        self.profile = profile or UserProfile()
+        self.fixed_preference = preference
+        self.tick_s = tick_s
+        self.render_mode = render_mode
+        self.backend = backend
+        self.hand = SimHand(self.task_spec, make_arm(self.task_spec, backend))
+        self.tracker = EpisodeTracker(self.task)
+        self.classifier = RollClassifier()
+        self.user: SimulatedUser | None = None
+        self.tick = 0
+        highs = {GRIP_WIDTH: max(self.task_spec.grip_widths_mm), OBJECT_SIZE: max(self.task_spec.object_sizes_mm),
+                 HAND_STATE: 1.0}
+        lows = {GRIP_WIDTH: 0.0, OBJECT_SIZE: 0.0, HAND_STATE: -1.0}
+        self.observation_space = spaces.Box(np.array([lows[f] for f in self.fields], dtype=np.float32),
+                                            np.array([highs[f] for f in self.fields], dtype=np.float32),
+                                            dtype=np.float32)
+        self.action_space = spaces.Discrete(self.task_spec.n_actions)
+        self._episode = -1
+        self._hand_state = 0
+
+    def _now(self) -> float:
+        return self.tick * self.tick_s
+
+    def _obs(self) -> np.ndarray:
+        f = self.tracker.features(self._hand_state)
+        return np.array([f[k] for k in self.fields], dtype=np.float32)
+
+    def _info(self, mask: list[bool], **extra: Any) -> dict[str, Any]:
+        s = self.tracker.state
+        return {"action_mask": np.array(mask, dtype=np.int8), "object_class": s.object_class,
+                "presses": s.presses, "preferred_grip": self.user.preference[s.object_class] if self.user else None,
+                **extra}
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
+              ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        if self.user is None or seed is not None:
+            user_seed = int(self.np_random.integers(2**31))
+            self.user = SimulatedUser(self.task_spec, self.profile, self.fixed_preference, seed=user_seed,
+                                      clock=self._now)
+            self._episode = -1
+            self.tick = 0
+        self._episode += 1
+        obj = (options or {}).get("object_class")
+        obj = int(self.np_random.integers(self.task_spec.n_objects)) if obj is None else int(obj)
+        self.hand.place_object(obj)
+        self.tracker.begin(obj)
+        self.classifier.state = self.classifier.state.UNKNOWN
+        self.user.begin_episode(self._episode, obj)
+        self.user.watch(self.hand.state(), self.tick)
+        self._hand_state = int(self.classifier.classify(self.user.latest(), self._now()))
+        return self._obs(), self._info(self.task.mask(self.tracker.state))
+
+    def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        assert self.user is not None, "reset() first"
+        action = int(action)
+        invalid = not self.task.is_allowed(self.tracker.state, action)
+        self.tick += 1
+        if not invalid:
+            try:
+                self.hand.execute(action_command(self.task, action))
+            except CommandRejected:
+                invalid = True
+        self.tracker.acted()
+        state = self.hand.state()
+        self.user.watch(state, self.tick)
+        seen = self.tracker.observe(state, len(self.user.drain()))
+        self._hand_state = int(self.classifier.classify(self.user.latest(), self._now()))
+        info = self._info(seen.mask, invalid_action=invalid)
+        return self._obs(), seen.reward, seen.terminal, seen.truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        arm = self.hand.arm
+        if hasattr(arm, "render_rgb"):
+            return arm.render_rgb(320, 240)
+        return np.zeros((240, 320, 3), dtype=np.uint8)
+
+    def close(self) -> None:
+        self.hand.arm.close()
+
+
+if ENV_ID not in gym.registry:
+    gym.register(id=ENV_ID, entry_point="sim_devices.gym_env:GripSelectEnv", max_episode_steps=None)

@@ -1,0 +1,156 @@
+"""The simulated user: a hidden grip preference, gestures as hand rolls, presses after a reaction delay.
+
+It watches the hand once per tick (``watch``) and behaves like the seed's participant:
+* a grip is on show (selected at the station or carried toward the object): after a gesture delay the user
+  turns the right hand thumbs up (roll ≈ -90°) if it is the grip they want for this object, thumbs down
+  (≈ +90°) if not; otherwise the hand rests flat (≈ 0°). Roll noise is Gaussian; with the gesture error
+  rate the user shows the opposite gesture for that grip; with the dropout rate a tick has no sample
+  (hand out of view). The gestures go through the real RollClassifier like any sensor's.
+* the arm heads for the object with an unwanted grip: after a press delay the user presses (once per
+  approach; cancelled if the arm turns back first); the arm grasps with an unwanted grip before that: the
+  user presses at once. A press can be missed (``press_miss_rate``).
+* at ``change_at_episode`` the preference switches to ``changed_preference`` (or another random one).
+Seeded; all delays are in ticks, drawn uniformly from inclusive ranges.
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from gripdrive.devices.base import DeviceState, GraspState
+from gripdrive.sensing.base import ExplicitFeedback, GestureSensor, HandSample, Press
+from gripdrive.task import TaskSpec
+
+ROLL_UP_DEG = -90.0
+ROLL_DOWN_DEG = 90.0
+ROLL_FLAT_DEG = 0.0
+
+
+@dataclass(frozen=True)
+class UserProfile:
+    gesture_delay_ticks: tuple[int, int] = (1, 3)
+    press_delay_ticks: tuple[int, int] = (2, 4)
+    gesture_error_rate: float = 0.05
+    dropout_rate: float = 0.02
+    roll_noise_deg: float = 8.0
+    press_miss_rate: float = 0.0
+    change_at_episode: int | None = None
+    changed_preference: tuple[int, ...] | None = None
+
+    @classmethod
+    def from_settings(cls, s: object) -> UserProfile:
+        names = ("gesture_delay_ticks", "press_delay_ticks", "gesture_error_rate", "dropout_rate",
+                 "roll_noise_deg", "press_miss_rate", "change_at_episode")
+        kw = {n: getattr(s, n) for n in names}
+        changed = getattr(s, "changed_preference", None)
+        return cls(**kw, changed_preference=tuple(changed) if changed is not None else None)
+
+
+def random_preference(spec: TaskSpec, rng: random.Random) -> tuple[int, ...]:
+    """A preferred grip per object class among the grips that physically hold it."""
+    out = []
+    for obj in range(spec.n_objects):
+        feasible = spec.feasible_grips(obj) or list(range(spec.n_grips))
+        out.append(rng.choice(feasible))
+    return tuple(out)
+
+
+class SimulatedUser(GestureSensor, ExplicitFeedback):
+    def __init__(self, spec: TaskSpec, profile: UserProfile | None = None,
+                 preference: tuple[int, ...] | None = None, seed: int = 0,
+                 clock: Callable[[], float] | None = None) -> None:
+        self.spec = spec
+        self.profile = profile or UserProfile()
+        self.rng = random.Random(seed)
+        self.preference = tuple(preference) if preference is not None else random_preference(spec, self.rng)
+        if len(self.preference) != spec.n_objects:
+            raise ValueError("preference needs one grip per object class")
+        if clock is not None:
+            self.clock = clock
+        self._sample: HandSample | None = None
+        self._pending: list[Press] = []
+        self.object_class = 0
+        self.episode = -1
+        self.tick = 0
+        self._prev: DeviceState | None = None
+        self._shown_grip: int | None = None
+        self._gesture_at: int | None = None
+        self._gesture_roll = ROLL_FLAT_DEG
+        self._target_roll = ROLL_FLAT_DEG
+        self._press_at: int | None = None
+        self._pressed_this_approach = False
+        self.presses_total = 0
+
+    # ----- what it wants ----------------------------------------------------------------------------------
+    def wants(self, grip: int | None, object_class: int | None = None) -> bool:
+        obj = self.object_class if object_class is None else object_class
+        return grip is not None and grip == self.preference[obj]
+
+    def begin_episode(self, episode: int, object_class: int) -> None:
+        p = self.profile
+        self.episode, self.object_class = episode, object_class
+        if p.change_at_episode is not None and episode == p.change_at_episode:
+            self.preference = p.changed_preference or self._another_preference()
+        self._prev = None
+        self._shown_grip = None
+        self._gesture_at = self._press_at = None
+        self._target_roll = ROLL_FLAT_DEG
+        self._pressed_this_approach = False
+
+    def _another_preference(self) -> tuple[int, ...]:
+        for _ in range(100):
+            pref = random_preference(self.spec, self.rng)
+            if pref != self.preference:
+                return pref
+        # Only one feasible map: move every object to another grip.
+        return tuple((g + 1) % self.spec.n_grips for g in self.preference)
+
+    # ----- watching the hand, once per tick ------------------------------------------------------------------
+    def watch(self, state: DeviceState, tick: int) -> None:
+        """See the hand after this tick's command; schedule gestures and presses; emit this tick's sample."""
+        p, rng = self.profile, self.rng
+        self.tick = tick
+        prev = self._prev
+        if state.grip != self._shown_grip:
+            self._shown_grip = state.grip
+            self._gesture_at = tick + rng.randint(*p.gesture_delay_ticks) if state.grip is not None else None
+            wrong = rng.random() < p.gesture_error_rate
+            liked = self.wants(state.grip) != wrong
+            self._gesture_roll = ROLL_UP_DEG if liked else ROLL_DOWN_DEG
+            if state.grip is None:
+                self._target_roll = ROLL_FLAT_DEG
+        if self._gesture_at is not None and tick >= self._gesture_at:
+            self._target_roll = self._gesture_roll
+        heading_out = prev is not None and state.position > prev.position
+        heading_back = prev is not None and state.position < prev.position
+        if state.position == 0:
+            self._pressed_this_approach = False
+        if heading_back:
+            self._press_at = None
+        if heading_out and not self.wants(state.grip) and self._press_at is None \
+                and not self._pressed_this_approach:
+            self._press_at = tick + rng.randint(*p.press_delay_ticks)
+        grasped_wrong = state.grasp is GraspState.HELD and not self.wants(state.grip)
+        if grasped_wrong and not self._pressed_this_approach:
+            self._press_at = tick
+        if self._press_at is not None and tick >= self._press_at:
+            self._press_at = None
+            self._pressed_this_approach = True
+            if rng.random() >= p.press_miss_rate:
+                self._pending.append(Press(self.clock(), "sim-user"))
+                self.presses_total += 1
+        self._prev = state
+        if rng.random() < p.dropout_rate:
+            return  # hand out of view: no new sample this tick
+        roll = self._target_roll + rng.gauss(0.0, p.roll_noise_deg)
+        self._sample = HandSample(roll, "right", 0.9, self.clock())
+
+    # ----- GestureSensor / ExplicitFeedback ----------------------------------------------------------------
+    def latest(self) -> HandSample | None:
+        return self._sample
+
+    def drain(self) -> list[Press]:
+        out, self._pending = self._pending, []
+        return out
