@@ -36,7 +36,7 @@ class TaskSettings(_Section):
     press_reward: float = Field(-1.0, le=0, description="reward per explicit press")
     step_reward: float = Field(0.0, le=0, description="optional per-step cost (0 = off, the seed)")
     completion_reward: float = 0.0
-    max_steps: int = Field(200, ge=1, description="ticks before an episode is truncated")
+    max_steps: int = Field(100, ge=1, description="ticks before an episode is truncated")
 
     def spec(self) -> TaskSpec:
         return TaskSpec(tuple(self.grip_widths_mm), self.grip_stroke_mm, tuple(self.object_sizes_mm),

@@ -45,7 +45,7 @@ class TaskSpec:
     press_reward: float = -1.0
     step_reward: float = 0.0
     completion_reward: float = 0.0
-    max_steps: int = 200
+    max_steps: int = 100
 
     def __post_init__(self) -> None:
         if not self.grip_widths_mm:

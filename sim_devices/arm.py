@@ -21,12 +21,15 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import pybullet as p
-from pybullet_utils.bullet_client import BulletClient
 
 from gripdrive.task import TaskSpec
 
+from ._quiet import quiet_stdio
 from .hand import GraspReport
+
+with quiet_stdio():  # pybullet prints its build time to fd 1 on import, which would break --json output
+    import pybullet as p
+    from pybullet_utils.bullet_client import BulletClient
 
 FINGER_THICK = 0.010  # m, along y
 FINGER_DEPTH = 0.020  # m, along x
@@ -102,7 +105,8 @@ class SimArm:
         self.jitter_m = placement_jitter_m
         self.physics_steps = 0
         mode = p.GUI if gui and os.environ.get("DISPLAY") else p.DIRECT
-        self.sim = BulletClient(connection_mode=mode)
+        with quiet_stdio():  # and "argv[0]=" on connect
+            self.sim = BulletClient(connection_mode=mode)
         self.sim.setGravity(0, 0, -9.81)
         self.sim.setTimeStep(1.0 / physics_hz)
         self.sim.setPhysicsEngineParameter(deterministicOverlappingPairs=1, numSolverIterations=20)

@@ -119,8 +119,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
             wrong = rng.random() < p.gesture_error_rate
             liked = self.wants(state.grip) != wrong
             self._gesture_roll = ROLL_UP_DEG if liked else ROLL_DOWN_DEG
-            if state.grip is None:
-                self._target_roll = ROLL_FLAT_DEG
+            self._target_roll = ROLL_FLAT_DEG  # a verdict is about one grip: a new grip cancels it
         if self._gesture_at is not None and tick >= self._gesture_at:
             self._target_roll = self._gesture_roll
         heading_out = prev is not None and state.position > prev.position

@@ -23,7 +23,7 @@ def test_random_masked_policy_terminates_and_never_hits_a_masked_action():
         obs, reward, terminated, truncated, info = env.step(action)
         assert not info["invalid_action"]
         steps += 1
-    assert steps <= 200
+    assert steps <= 100
     env.close()
 
 

@@ -151,6 +151,12 @@ class SarsaAgent:
         self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
         self._finish()
 
+    def abandon(self) -> None:
+        """Drop the current episode without learning from its end (the device was lost mid-episode)."""
+        if self.traces is not None:
+            self.traces.fill(0.0)
+        self.last_features, self.last_action, self.q_old = None, None, 0.0
+
     # ----- queries --------------------------------------------------------------------------------------
     def active_features(self, obs: Mapping[str, float]) -> np.ndarray:
         """Indices of the active features (one tile per tiling, then the bias row)."""

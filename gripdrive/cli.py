@@ -1,0 +1,197 @@
+"""The ``gripdrive`` command: run | sim-hand | monitor | sensor-check | experiment.
+
+Bad arguments or settings print one line and exit with code 2; a device that cannot be reached or does not
+recover exits 1 with one line; a run stopped by Ctrl-C exits 130 after a clean shutdown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import json
+import logging
+import os
+import signal
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any, NoReturn
+
+from .config import ConfigError, Settings, load_settings
+
+EXIT_USAGE = 2
+EXIT_RUNTIME = 1
+EXIT_INTERRUPTED = 130
+
+
+class UsageError(Exception):
+    """Bad command-line input: one line, exit 2."""
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """argparse, but an error is one line ("gripdrive run: error: ...") and exit code 2."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {message} (see --help)\n")
+
+
+# ----- run ------------------------------------------------------------------------------------------------
+def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("run", help="run the learner live against a device and a user",
+                       description="Learn the user's grip preference online: every tick observe the hand, the "
+                                   "gesture and the presses, take one learner step, send one command.")
+    p.add_argument("--device", choices=["sim", "can"], default="sim",
+                   help="sim: the PyBullet arm (or --arm kinematic); can: a CAN hand (see --interface)")
+    p.add_argument("--agent", choices=["siv", "baseline", "nosiv"], default=None,
+                   help="feature set: siv [grip, hand state] (default), baseline [grip, object size], nosiv [grip]")
+    p.add_argument("--episodes", type=positive_int, default=30, help="episodes to run (default 30)")
+    speed = p.add_mutually_exclusive_group()
+    speed.add_argument("--realtime", dest="fast", action="store_false", default=False,
+                       help="tick at the configured rate on the wall clock (default)")
+    speed.add_argument("--fast", dest="fast", action="store_true",
+                       help="virtual clock: ticks back to back (simulated user only)")
+    p.add_argument("--config", type=Path, help="settings file (TOML); see README for the sections")
+    p.add_argument("--load", type=Path, help="start from a saved learner (.npz)")
+    p.add_argument("--save", type=Path, help="save the learner here after every episode and at exit")
+    p.add_argument("--log", type=Path, help="write the episode log here (JSON Lines)")
+    p.add_argument("--log-ticks", action="store_true", help="also log every tick")
+    p.add_argument("--seed", type=int, default=0, help="seed for every random source (default 0)")
+    p.add_argument("--json", action="store_true", help="print only a machine-readable summary")
+    p.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet",
+                   help="simulated arm: physics (default) or the light kinematic model")
+    p.add_argument("--sensor", choices=["sim", "leap", "leapc", "serial"], default="sim",
+                   help="gesture source: the simulated user (default), Leap WebSocket, LeapC, serial IMU")
+    p.add_argument("--leap-url", help="Leap WebSocket URL (default ws://127.0.0.1:6437/v6.json)")
+    p.add_argument("--serial-port", help="serial IMU port (e.g. /dev/ttyACM0, socket://127.0.0.1:7000)")
+    p.add_argument("--keyboard", action="store_true",
+                   help="space bar in this terminal is an explicit press (on by default with a real sensor)")
+    p.add_argument("--interface", help="python-can interface for --device can (socketcan, slcan, pcan, virtual)")
+    p.add_argument("--channel", help="CAN channel for --device can (e.g. vcan0)")
+    p.add_argument("--node-id", type=int, help="CAN node id of the hand (1-15)")
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (repeatable)")
+    p.set_defaults(func=cmd_run)
+
+
+def positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def run_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
+    out: dict[str, dict[str, Any]] = {}
+    if args.agent:
+        out.setdefault("learner", {})["features"] = args.agent
+    for flag, section, key in (("interface", "can", "interface"), ("channel", "can", "channel"),
+                               ("node_id", "can", "node_id"), ("leap_url", "sensor", "leap_url"),
+                               ("serial_port", "sensor", "serial_port")):
+        value = getattr(args, flag, None)
+        if value is not None:
+            out.setdefault(section, {})[key] = value
+    if getattr(args, "log_ticks", False):
+        out.setdefault("loop", {})["log_ticks"] = True
+    return out
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    settings = load_settings(args.config, run_overrides(args))
+    if args.fast and args.sensor != "sim":
+        raise UsageError("--fast needs the simulated user (--sensor sim): a real sensor runs in real time")
+    if args.load is not None and not args.load.exists():
+        raise UsageError(f"--load {args.load}: no such file")
+    from .runner import Run
+
+    run = Run(settings, args)
+    return run.execute()
+
+
+# ----- entry point ----------------------------------------------------------------------------------------
+def build_parser() -> argparse.ArgumentParser:
+    parser = OneLineParser(prog="gripdrive", description="Driver layer for prosthetic grip controllers, "
+                           "with an online grip-preference learner (SARSA(λ), Spatial Interface Valuing).")
+    parser.add_argument("--version", action="version", version=f"gripdrive {_version()}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
+    add_run_parser(sub)
+    for add in _extra_parsers():
+        add(sub)
+    return parser
+
+
+def _extra_parsers() -> list[Callable[[Any], None]]:
+    """Sub-commands defined next to the code they drive (imported lazily when run)."""
+    from . import cli_tools
+
+    return cli_tools.PARSERS
+
+
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING - 10 * getattr(args, "verbose", 0),
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return int(args.func(args) or 0)
+    except (ConfigError, UsageError) as e:
+        print(f"gripdrive {args.command}: error: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeFailure as e:
+        print(f"gripdrive {args.command}: {e}", file=sys.stderr)
+        return EXIT_RUNTIME
+
+
+class RuntimeFailure(Exception):
+    """A run that could not go on (device unreachable, not recovering): one line, exit 1."""
+
+
+def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[[], None],
+                            main_task: asyncio.Task[Any]) -> None:
+    """First SIGINT/SIGTERM: a clean stop. Second: cancel the run (its finally blocks still stop the
+    device). Third: exit at once."""
+    count = [0]
+
+    def handler(signame: str) -> None:
+        count[0] += 1
+        if count[0] == 1:
+            print(f"\n{signame}: stopping after this tick (again to force)", file=sys.stderr)
+            on_first()
+        elif count[0] == 2:
+            print(f"\n{signame}: forcing stop", file=sys.stderr)
+            main_task.cancel()
+        else:
+            os._exit(EXIT_INTERRUPTED)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        loop.add_signal_handler(sig, handler, sig.name)
+
+
+def json_default(o: Any) -> Any:
+    if hasattr(o, "__dataclass_fields__"):
+        return asdict(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not serialisable: {type(o).__name__}")
+
+
+def dumps(obj: Any) -> str:
+    return json.dumps(obj, default=json_default, indent=2)
+
+
+def settings_dict(settings: Settings) -> dict[str, Any]:
+    return settings.model_dump(mode="json")
+
+
+def now_iso() -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
+

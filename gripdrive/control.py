@@ -1,0 +1,297 @@
+"""The asyncio control loop: each tick observe → learn → act, on absolute deadlines.
+
+Tick k is due at ``t0 + k * period``. A tick reads the device state, the latest gesture (classified) and the
+presses since the last tick, gives the learner one step, and sends exactly one device command. A tick that
+overruns its slot is counted and the grid is kept: missed slots are skipped, never run as a burst.
+
+Shutdown (a stop request, SIGINT/SIGTERM in the CLI, or an error): motion is stopped, the device
+deactivated, and — on a requested stop — the learner saved atomically. On an error the checkpoint of the
+last finished episode is left as it is, so a crash never loses or tears it.
+
+A device error during a tick (timeout, lost link, fault) puts the loop in recovery: motion is stopped, the
+episode is abandoned (the learner is not trained on it), and each later tick probes the device until it
+answers without a fault, re-activates it and starts a new episode — or gives up after ``recover_s``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import time
+from array import array
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+from .clock import Clock
+from .devices.base import Command, CommandKind, Device, DeviceError, DeviceState, Lifecycle
+from .episode import EpisodeTracker, action_command
+from .learner import SarsaAgent, save
+from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
+from .task import Task
+
+log = logging.getLogger(__name__)
+
+
+class EpisodeSource(Protocol):
+    """Says which object the next episode is about (and puts it there, in a simulation)."""
+
+    def begin(self, episode: int) -> int: ...
+
+    def preferred_grip(self, object_class: int) -> int | None: ...
+
+
+class FixedObjects:
+    """Object classes in a seeded random order; no knowledge of the user's preference (a real hand)."""
+
+    def __init__(self, n_objects: int, seed: int = 0) -> None:
+        import random
+
+        self.rng = random.Random(seed)
+        self.n_objects = n_objects
+
+    def begin(self, episode: int) -> int:
+        return self.rng.randrange(self.n_objects)
+
+    def preferred_grip(self, object_class: int) -> int | None:
+        return None
+
+
+@dataclass
+class EpisodeRecord:
+    episode: int
+    object_class: int
+    preferred_grip: int | None
+    final_grip: int | None
+    steps: int
+    presses: int
+    reward: float
+    outcome: str  # "grasped" | "truncated" | "aborted"
+
+    @property
+    def correct(self) -> bool | None:
+        if self.preferred_grip is None or self.outcome != "grasped":
+            return None
+        return self.final_grip == self.preferred_grip
+
+
+@dataclass
+class TickStats:
+    """Lateness (wake − deadline) and work time per tick, in seconds; overruns and skipped slots."""
+
+    lateness: array = field(default_factory=lambda: array("d"))
+    work: array = field(default_factory=lambda: array("d"))
+    overruns: int = 0
+    skipped_slots: int = 0
+    limit: int = 1_000_000
+
+    def add(self, lateness_s: float, work_s: float) -> None:
+        if len(self.lateness) < self.limit:
+            self.lateness.append(lateness_s)
+            self.work.append(work_s)
+
+    @property
+    def ticks(self) -> int:
+        return len(self.lateness)
+
+    def summary(self) -> dict[str, Any]:
+        def pct(xs: Sequence[float], q: float) -> float:
+            if not xs:
+                return 0.0
+            s = sorted(xs)
+            return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+        ms = 1e3
+        return {
+            "ticks": self.ticks,
+            "lateness_ms": {"p50": round(pct(self.lateness, 0.5) * ms, 3),
+                            "p99": round(pct(self.lateness, 0.99) * ms, 3),
+                            "max": round(max(self.lateness, default=0.0) * ms, 3)},
+            "work_ms": {"p50": round(pct(self.work, 0.5) * ms, 3), "p99": round(pct(self.work, 0.99) * ms, 3),
+                        "max": round(max(self.work, default=0.0) * ms, 3)},
+            "overruns": self.overruns,
+            "skipped_slots": self.skipped_slots,
+        }
+
+
+class LoopObserver(Protocol):
+    """Sees the device state after each tick's command (the simulated user watches the hand this way)."""
+
+    def after_command(self, state: DeviceState, tick: int) -> None: ...
+
+
+class ControlLoop:
+    def __init__(self, device: Device, agent: SarsaAgent, task: Task, sensor: GestureSensor | None,
+                 feedback: ExplicitFeedback, classifier: RollClassifier, clock: Clock,
+                 episodes: EpisodeSource, rate_hz: float = 10.0, checkpoint: Path | None = None,
+                 on_episode: Callable[[EpisodeRecord], None] | None = None,
+                 on_tick: Callable[[dict[str, Any]], None] | None = None,
+                 observers: Sequence[LoopObserver] = (), recover_s: float = 10.0) -> None:
+        self.device, self.agent, self.task = device, agent, task
+        self.sensor, self.feedback, self.classifier = sensor, feedback, classifier
+        self.clock, self.source = clock, episodes
+        self.period = 1.0 / rate_hz
+        self.checkpoint = checkpoint
+        self.on_episode, self.on_tick = on_episode, on_tick
+        self.observers = list(observers)
+        self.recover_s = recover_s
+        self.tracker = EpisodeTracker(task)
+        self.stats = TickStats()
+        self.records: list[EpisodeRecord] = []
+        self.tick_index = 0
+        self._stop = asyncio.Event()
+        self._episode = 0
+        self._in_episode = False
+        self._recovering_since: float | None = None
+        self._preferred: int | None = None
+        self.commands_sent = 0
+
+    # ----- control ----------------------------------------------------------------------------------------
+    def request_stop(self) -> None:
+        """Finish the current tick, then shut down cleanly (save, stop, deactivate)."""
+        self._stop.set()
+
+    @property
+    def stopping(self) -> bool:
+        return self._stop.is_set()
+
+    async def run(self, n_episodes: int) -> list[EpisodeRecord]:
+        """Run until ``n_episodes`` episodes ended or a stop was requested. Raises on a tick error (after
+        stopping the device) and on an unrecoverable device."""
+        clean = False
+        try:
+            if self.device.lifecycle is Lifecycle.UNCONFIGURED:
+                await self.device.connect()
+            if self.device.lifecycle is not Lifecycle.ACTIVE:
+                await self.device.activate()
+            t0 = self.clock.now()
+            k = 0
+            while len(self.records) < n_episodes and not self._stop.is_set():
+                deadline = t0 + k * self.period
+                await self.clock.sleep_until(deadline)
+                woke = self.clock.now()
+                started = time.perf_counter()
+                await self.tick(woke)
+                work = time.perf_counter() - started
+                self.stats.add(woke - deadline, work)
+                end = self.clock.now()
+                next_k = k + 1
+                if end > t0 + next_k * self.period:  # overran into the next slot: skip, keep the grid
+                    self.stats.overruns += 1
+                    later = math.floor((end - t0) / self.period) + 1
+                    self.stats.skipped_slots += later - next_k
+                    next_k = later
+                k = next_k
+            clean = True
+        finally:
+            await self._shutdown(save_agent=clean or self._stop.is_set())
+        return self.records
+
+    async def _shutdown(self, save_agent: bool) -> None:
+        try:
+            if self.device.lifecycle is Lifecycle.ACTIVE:
+                await self.device.deactivate()  # sends stop first
+        except DeviceError as e:
+            log.warning("could not stop the device cleanly: %s", e)
+        if save_agent and self.checkpoint is not None:
+            self._save()
+
+    def _save(self) -> None:
+        assert self.checkpoint is not None
+        save(self.agent, self.checkpoint)
+
+    # ----- one tick -------------------------------------------------------------------------------------
+    async def tick(self, now: float) -> None:
+        self.tick_index += 1
+        if self._recovering_since is not None:
+            await self._try_recover(now)
+            return
+        try:
+            await self._tick(now)
+        except DeviceError as e:
+            log.warning("device error in tick %d: %s; stopping and recovering", self.tick_index, e)
+            await self._enter_recovery(now)
+
+    async def _tick(self, now: float) -> None:
+        state = await self.device.read_state()
+        presses = self.feedback.drain()
+        hand = self.classifier.classify(self.sensor.latest() if self.sensor else None, now)
+        command: Command
+        action: int | None = None
+        reward = 0.0
+        if not self._in_episode:
+            obj = self.source.begin(self._episode)
+            self._preferred = self.source.preferred_grip(obj)
+            self.tracker.begin(obj)
+            # Presses before the episode began are about the last one's home run: not this episode's.
+            mask = self.task.mask(self.tracker.state)
+            action = self.agent.start(self.tracker.features(int(hand)), mask)
+            self._in_episode = True
+            command = action_command(self.task, action)
+        else:
+            seen = self.tracker.observe(state, len(presses))
+            reward = seen.reward
+            if seen.terminal or seen.truncated:
+                if seen.terminal:
+                    self.agent.end(seen.reward)
+                else:
+                    self.agent.truncate(seen.reward, self.tracker.features(int(hand)))
+                self._finish_episode("grasped" if seen.terminal else "truncated")
+                command = Command(CommandKind.HOME)
+            else:
+                action = self.agent.step(seen.reward, self.tracker.features(int(hand)), seen.mask)
+                command = action_command(self.task, action)
+        after = await self.device.command(command)
+        self.commands_sent += 1
+        if action is not None:
+            self.tracker.acted()
+        for obs in self.observers:
+            obs.after_command(after, self.tick_index)
+        if self.on_tick is not None:
+            self.on_tick({"type": "tick", "tick": self.tick_index, "episode": self._episode, "t": round(now, 4),
+                          "position": after.position, "grip": after.grip, "hand_state": int(hand),
+                          "presses": len(presses), "reward": reward,
+                          "action": None if action is None else self.task.spec.action_name(action),
+                          "command": command.kind.name})
+
+    def _finish_episode(self, outcome: str) -> None:
+        s = self.tracker.state
+        record = EpisodeRecord(self._episode, s.object_class, self._preferred, s.grip, s.steps, s.presses,
+                               self.tracker.total_reward, outcome)
+        self.records.append(record)
+        self._episode += 1
+        self._in_episode = False
+        if self.checkpoint is not None and outcome != "aborted":
+            self._save()  # atomic: a crash later leaves this file whole
+        if self.on_episode is not None:
+            self.on_episode(record)
+
+    # ----- recovery ---------------------------------------------------------------------------------------
+    async def _enter_recovery(self, now: float) -> None:
+        try:
+            await self.device.stop()
+        except DeviceError as e:
+            log.warning("stop failed: %s", e)
+        if self._in_episode:
+            self.agent.abandon()
+            self._finish_episode("aborted")
+        self._recovering_since = now
+
+    async def _try_recover(self, now: float) -> None:
+        assert self._recovering_since is not None
+        if now - self._recovering_since > self.recover_s:
+            raise DeviceError(f"device did not recover within {self.recover_s:.1f} s")
+        try:
+            state = await self.device.read_state()
+            if state.faulted:
+                await self.device.clear_fault()
+            if self.device.lifecycle is not Lifecycle.ACTIVE:
+                await self.device.activate()
+            await self.device.home()
+        except DeviceError as e:
+            log.debug("still recovering: %s", e)
+            return
+        log.info("device recovered after %.2f s", now - self._recovering_since)
+        self._recovering_since = None

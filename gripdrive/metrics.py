@@ -1,0 +1,50 @@
+"""Figures over episode records: what the seed measures (steps, presses, reward) and how they fall."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from statistics import fmean
+from typing import Any, Protocol
+
+
+class EpisodeLike(Protocol):
+    steps: int
+    presses: int
+    reward: float
+    outcome: str
+
+    @property
+    def correct(self) -> bool | None: ...
+
+
+def blocks(n: int, k: int) -> list[range]:
+    """``n`` episodes in ``k`` nearly equal consecutive blocks (fewer if n < k)."""
+    k = max(1, min(k, n))
+    edges = [round(i * n / k) for i in range(k + 1)]
+    return [range(edges[i], edges[i + 1]) for i in range(k)]
+
+
+def summarize(records: Sequence[EpisodeLike], n_blocks: int = 5) -> dict[str, Any]:
+    done = [r for r in records if r.outcome != "aborted"]
+    known = [r.correct for r in done if r.correct is not None]
+    out: dict[str, Any] = {
+        "episodes": len(records),
+        "aborted": len(records) - len(done),
+        "grasped": sum(r.outcome == "grasped" for r in done),
+        "truncated": sum(r.outcome == "truncated" for r in done),
+        "total_steps": sum(r.steps for r in done),
+        "total_presses": sum(r.presses for r in done),
+        "total_reward": round(sum(r.reward for r in done), 6),
+        "correct_rate": round(sum(known) / len(known), 4) if known else None,
+        "blocks": [],
+    }
+    for b in blocks(len(done), n_blocks):
+        chunk = [done[i] for i in b]
+        ok = [r.correct for r in chunk if r.correct is not None]
+        out["blocks"].append({
+            "episodes": f"{b.start + 1}-{b.stop}",
+            "presses_per_episode": round(fmean(r.presses for r in chunk), 3),
+            "steps_per_episode": round(fmean(r.steps for r in chunk), 3),
+            "correct_rate": round(sum(ok) / len(ok), 3) if ok else None,
+        })
+    return out

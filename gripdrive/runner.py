@@ -1,0 +1,159 @@
+"""``gripdrive run``: build the device, the user-side sources and the learner from settings; run the loop;
+show progress; write the log; save the learner."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import sys
+from contextlib import AsyncExitStack
+from typing import Any
+
+from .cli import EXIT_INTERRUPTED, RuntimeFailure, UsageError, dumps, install_signal_handlers, now_iso, settings_dict
+from .clock import Clock, RealClock, VirtualClock
+from .config import Settings
+from .control import ControlLoop, EpisodeRecord, EpisodeSource, FixedObjects, LoopObserver
+from .devices.base import Device, DeviceError
+from .learner import LearnerFileError, SarsaAgent, load
+from .metrics import summarize
+from .runlog import SCHEMA_VERSION, RunLog
+from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, RollClassifier
+from .task import Task
+
+
+class Progress:
+    """A line per episode on stdout and, on a terminal, a progress bar on stderr."""
+
+    def __init__(self, total: int, task: Task, quiet: bool) -> None:
+        self.total, self.task, self.quiet = total, task, quiet
+        self.bar = sys.stderr.isatty() and not quiet
+        self.presses = 0
+
+    def episode(self, r: EpisodeRecord) -> None:
+        self.presses += r.presses
+        if self.quiet:
+            return
+        spec = self.task.spec
+        grip = "-" if r.final_grip is None else str(r.final_grip + 1)
+        wanted = "" if r.preferred_grip is None else f" (wanted {r.preferred_grip + 1})"
+        size = spec.object_sizes_mm[r.object_class]
+        if self.bar:
+            sys.stderr.write("\r\x1b[K")
+        print(f"episode {r.episode + 1:3d}/{self.total}  object {r.object_class + 1} ({size:.0f} mm)  "
+              f"grip {grip}{wanted}  steps {r.steps:3d}  presses {r.presses}  {r.outcome}", flush=True)
+        if self.bar:
+            done = r.episode + 1
+            filled = int(30 * done / self.total)
+            sys.stderr.write(f"[{'#' * filled}{'.' * (30 - filled)}] {done}/{self.total} episodes, "
+                             f"{self.presses} presses")
+            sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.bar:
+            sys.stderr.write("\r\x1b[K")
+            sys.stderr.flush()
+
+
+def summary_table(summary: dict[str, Any]) -> str:
+    lines = ["", "episodes   presses/ep   steps/ep   wanted grip",
+             "---------  -----------  ---------  -----------"]
+    for b in summary["blocks"]:
+        ok = "-" if b["correct_rate"] is None else f"{100 * b['correct_rate']:.0f} %"
+        lines.append(f"{b['episodes']:>9}  {b['presses_per_episode']:11.2f}  {b['steps_per_episode']:9.1f}  {ok:>11}")
+    t = summary.get("ticks", {})
+    lines.append("")
+    lines.append(f"total: {summary['episodes']} episodes, {summary['total_presses']} presses, "
+                 f"{summary['total_steps']} steps, {summary['grasped']} grasped, {summary['truncated']} truncated, "
+                 f"{summary['aborted']} aborted")
+    if t:
+        lines.append(f"ticks: {t['ticks']}, lateness p99 {t['lateness_ms']['p99']:.2f} ms, "
+                     f"work p99 {t['work_ms']['p99']:.2f} ms, overruns {t['overruns']}")
+    return "\n".join(lines)
+
+
+class Run:
+    def __init__(self, settings: Settings, args: argparse.Namespace) -> None:
+        self.settings, self.args = settings, args
+        self.task = Task(settings.task.spec())
+
+    # ----- building -------------------------------------------------------------------------------------
+    def make_agent(self) -> SarsaAgent:
+        config = self.settings.learner.agent_config(self.task.spec.n_actions, self.args.seed)
+        if self.args.load is None:
+            return SarsaAgent(config)
+        try:
+            return load(self.args.load, expect=config)
+        except LearnerFileError as e:
+            raise UsageError(str(e)) from None
+
+    async def build(self, stack: AsyncExitStack, clock: Clock
+                    ) -> tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, list[LoopObserver]]:
+        from . import wiring
+
+        return await wiring.build(self.settings, self.args, self.task, clock, stack)
+
+    # ----- running --------------------------------------------------------------------------------------
+    def execute(self) -> int:
+        try:
+            return asyncio.run(self._main())
+        except DeviceError as e:
+            raise RuntimeFailure(f"device error: {e}") from None
+
+    async def _main(self) -> int:
+        args, settings = self.args, self.settings
+        clock: Clock = VirtualClock() if args.fast else RealClock()
+        agent = self.make_agent()
+        log = RunLog(args.log)
+        progress = Progress(args.episodes, self.task, quiet=args.json)
+        run_id = f"{settings.learner.features}-seed{args.seed}"
+        log.write({"type": "run", "schema": SCHEMA_VERSION, "run_id": run_id, "started": now_iso(),
+                   "agent": settings.learner.features, "seed": args.seed, "device": args.device,
+                   "sensor": args.sensor, "settings": settings_dict(settings)})
+        spec = self.task.spec
+
+        def on_episode(r: EpisodeRecord) -> None:
+            log.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
+                       "episode": r.episode, "object": r.object_class,
+                       "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
+                       "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
+                       "reward": r.reward, "outcome": r.outcome})
+            log.flush()
+            progress.episode(r)
+
+        interrupted = False
+        async with AsyncExitStack() as stack:
+            stack.callback(log.close)
+            device, sensor, feedback, source, observers = await self.build(stack, clock)
+            loop = ControlLoop(device, agent, self.task, sensor, feedback,
+                               RollClassifier.from_settings(settings.classifier), clock, source,
+                               rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
+                               on_tick=log.write if settings.loop.log_ticks else None, observers=observers)
+            main_task = asyncio.current_task()
+            assert main_task is not None
+            install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task)
+            try:
+                records = await loop.run(args.episodes)
+            except asyncio.CancelledError:
+                records, interrupted = loop.records, True
+            finally:
+                progress.close()
+            interrupted = interrupted or loop.stopping
+            summary = summarize(records)
+            summary["ticks"] = loop.stats.summary()
+            summary.update({"agent": settings.learner.features, "seed": args.seed, "device": args.device,
+                            "interrupted": interrupted, "saved": str(args.save) if args.save else None})
+            log.write({"type": "summary", **summary})
+        if args.json:
+            print(dumps(summary))
+        else:
+            print(summary_table(summary))
+            if args.save:
+                print(f"learner saved to {args.save}")
+        return EXIT_INTERRUPTED if interrupted else 0
+
+
+def combined(*sources: ExplicitFeedback | None) -> ExplicitFeedback:
+    return CombinedFeedback(*[s for s in sources if s is not None])
+
+
+__all__ = ["FixedObjects", "Run", "combined", "summary_table"]

@@ -1,0 +1,69 @@
+"""Which device, gesture sensor and press sources a ``gripdrive run`` uses, built from settings and flags.
+
+With ``--device sim`` the hand and the user are both simulated; the user watches the hand after every
+command, gestures (through whichever sensor is chosen) and presses.
+"""
+
+from __future__ import annotations
+
+import argparse
+from contextlib import AsyncExitStack
+
+from .cli import UsageError
+from .clock import Clock
+from .config import Settings
+from .control import EpisodeSource, LoopObserver
+from .devices.base import Device
+from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor
+from .task import Task
+
+Built = tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, list[LoopObserver]]
+
+
+async def build(settings: Settings, args: argparse.Namespace, task: Task, clock: Clock,
+                stack: AsyncExitStack) -> Built:
+    from sim_devices.user import SimulatedUser, UserProfile
+    from sim_devices.world import SimEpisodes, UserWatches
+
+    spec = task.spec
+    seed = args.seed
+    pref = tuple(settings.user.preference) if settings.user.preference is not None else None
+    user = SimulatedUser(spec, UserProfile.from_settings(settings.user), preference=pref, seed=seed + 1,
+                         clock=clock.now)
+    device, place = await _device(settings, args, task, stack)
+    source = SimEpisodes(place, user, spec.n_objects, seed=seed + 2)
+    sensor = await _sensor(settings, args, user, stack)
+    presses: list[ExplicitFeedback] = [user]
+    if args.keyboard:
+        from .sensing.keyboard import SpaceBar
+
+        bar = SpaceBar()
+        await bar.start()
+        stack.push_async_callback(bar.close)
+        presses.append(bar)
+    return device, sensor, CombinedFeedback(*presses), source, [UserWatches(user)]
+
+
+async def _device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack):  # type: ignore[no-untyped-def]
+    spec = task.spec
+    if args.device == "sim":
+        from .devices.sim import SimArmDevice
+
+        dev = SimArmDevice(spec, seed=args.seed, backend=args.arm,
+                           command_timeout_s=settings.loop.command_timeout_s)
+        await dev.connect()
+        stack.push_async_callback(dev.close)
+        return dev, dev.place_object
+    from .devices.can import CanHand
+
+    hand = CanHand.from_settings(settings.can, spec)
+    await hand.connect()
+    stack.push_async_callback(hand.close)
+    return hand, hand.sim_place_object
+
+
+async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: AsyncExitStack  # type: ignore[no-untyped-def]
+                  ) -> GestureSensor:
+    if args.sensor == "sim":
+        return user
+    raise UsageError(f"--sensor {args.sensor}: not available in this build")

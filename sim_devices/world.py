@@ -1,0 +1,41 @@
+"""Wiring of the pretenders for a simulated run: which object comes next, and the user watching the hand."""
+
+from __future__ import annotations
+
+import random
+
+from gripdrive.devices.base import DeviceState
+
+from .user import SimulatedUser
+
+
+class SimEpisodes:
+    """Seeded object order; places the object on the simulated hand and tells the user.
+
+    ``place`` is the device's (or emulator's) way of putting an object on the table.
+    """
+
+    def __init__(self, place, user: SimulatedUser, n_objects: int, seed: int = 0) -> None:  # type: ignore[no-untyped-def]
+        self.place = place
+        self.user = user
+        self.n_objects = n_objects
+        self.rng = random.Random(seed)
+
+    def begin(self, episode: int) -> int:
+        obj = self.rng.randrange(self.n_objects)
+        self.place(obj)
+        self.user.begin_episode(episode, obj)
+        return obj
+
+    def preferred_grip(self, object_class: int) -> int | None:
+        return self.user.preference[object_class]
+
+
+class UserWatches:
+    """A LoopObserver: the simulated user sees the hand after every command."""
+
+    def __init__(self, user: SimulatedUser) -> None:
+        self.user = user
+
+    def after_command(self, state: DeviceState, tick: int) -> None:
+        self.user.watch(state, tick)

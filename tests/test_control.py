@@ -1,0 +1,219 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from gripdrive.clock import VirtualClock
+from gripdrive.control import ControlLoop
+from gripdrive.devices.base import CommandKind, DeviceError, Lifecycle
+from gripdrive.devices.sim import SimArmDevice
+from gripdrive.learner import AgentConfig, SarsaAgent, load, save
+from gripdrive.sensing import RollClassifier
+from gripdrive.task import Task, TaskSpec
+from sim_devices.user import SimulatedUser, UserProfile
+from sim_devices.world import SimEpisodes, UserWatches
+
+
+
+
+def build(tmp_path, clock=None, device_cls=SimArmDevice, **loop_kw):
+    spec = TaskSpec()
+    task = Task(spec)
+    clock = clock or VirtualClock()
+    user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
+    device = device_cls(spec, backend="kinematic")
+    agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, features="siv", seed=2))
+    loop = ControlLoop(device, agent, task, user, user, RollClassifier(), clock,
+                       SimEpisodes(device.place_object, user, spec.n_objects, seed=3),
+                       checkpoint=tmp_path / "agent.npz", observers=[UserWatches(user)], **loop_kw)
+    return loop, device, agent, user
+
+
+async def test_each_tick_observes_then_learns_then_acts_exactly_once(tmp_path):
+    loop, device, agent, user = build(tmp_path)
+    events = []
+    orig_read, orig_cmd = device.read_state, device.command
+    orig_step, orig_start, orig_end = agent.step, agent.start, agent.end
+
+    async def read_state():
+        events.append(("observe", loop.tick_index))
+        return await orig_read()
+
+    async def command(cmd):
+        events.append(("act", loop.tick_index))
+        return await orig_cmd(cmd)
+
+    def learn(fn):
+        def wrapped(*a, **kw):
+            events.append(("learn", loop.tick_index))
+            return fn(*a, **kw)
+        return wrapped
+
+    in_tick = [False]
+    orig_tick = loop.tick
+
+    async def tick(now):
+        in_tick[0] = True
+        try:
+            await orig_tick(now)
+        finally:
+            in_tick[0] = False
+
+    async def read_state_in_tick():
+        return await (read_state() if in_tick[0] else orig_read())
+
+    async def command_in_tick(cmd):
+        return await (command(cmd) if in_tick[0] else orig_cmd(cmd))
+
+    loop.tick = tick
+    device.read_state, device.command = read_state_in_tick, command_in_tick
+    agent.step, agent.start, agent.end = learn(orig_step), learn(orig_start), learn(orig_end)
+    await loop.run(3)
+    ticks = sorted({t for _, t in events})
+    for t in ticks:
+        kinds = [k for k, tt in events if tt == t]
+        assert kinds[0] == "observe" and kinds[-1] == "act", kinds
+        assert kinds.count("act") == 1, f"tick {t}: {kinds}"
+        assert kinds.count("learn") <= 1
+    assert len(loop.records) == 3
+
+
+async def test_virtual_clock_ticks_on_the_grid(tmp_path):
+    clock = VirtualClock()
+    loop, *_ = build(tmp_path, clock=clock)
+    stamps = []
+    loop.on_tick = lambda rec: stamps.append(rec["t"])
+    await loop.run(2)
+    assert stamps == [round(0.1 * k, 4) for k in range(len(stamps))]
+    assert loop.stats.summary()["lateness_ms"]["max"] == 0.0
+
+
+async def test_shutdown_saves_the_checkpoint_and_stops_the_device(tmp_path):
+    loop, device, agent, _ = build(tmp_path)
+    sent = []
+    orig = device.command
+
+    async def command(cmd):
+        sent.append(cmd.kind)
+        if len(sent) == 25:
+            loop.request_stop()
+        return await orig(cmd)
+
+    device.command = command
+    await loop.run(1000)
+    assert loop.stopping
+    assert sent[-1] is CommandKind.STOP, "the last command is a stop"
+    assert device.lifecycle is Lifecycle.INACTIVE
+    saved = load(tmp_path / "agent.npz")
+    assert saved.steps == agent.steps
+
+
+async def test_an_exception_in_a_tick_leaves_the_device_stopped_and_the_checkpoint_loadable(tmp_path):
+    loop, device, agent, _ = build(tmp_path)
+    save(agent, tmp_path / "agent.npz")
+    sent = []
+    orig = device.command
+    orig_step = agent.step
+    calls = [0]
+
+    def exploding_step(*a, **kw):
+        calls[0] += 1
+        if calls[0] == 40:
+            raise ZeroDivisionError("bug in a tick")
+        return orig_step(*a, **kw)
+
+    async def command(cmd):
+        sent.append(cmd.kind)
+        return await orig(cmd)
+
+    agent.step = exploding_step
+    device.command = command
+    with pytest.raises(ZeroDivisionError):
+        await loop.run(1000)
+    assert sent[-1] is CommandKind.STOP and device.lifecycle is Lifecycle.INACTIVE
+    load(tmp_path / "agent.npz")  # intact: the last episode's checkpoint (or the initial one)
+
+
+async def test_overruns_are_counted_and_the_grid_is_kept(tmp_path):
+    clock = VirtualClock()
+    loop, device, *_ = build(tmp_path, clock=clock)
+    orig = device.command
+    n = [0]
+    wakes = []
+
+    async def slow_command(cmd):
+        n[0] += 1
+        wakes.append(clock.now())
+        if n[0] == 5:
+            clock._t += 0.35  # this tick's work takes 3.5 periods
+        return await orig(cmd)
+
+    device.command = slow_command
+    await loop.run(1)
+    assert loop.stats.overruns == 1 and loop.stats.skipped_slots == 3
+    assert wakes[5] == pytest.approx(wakes[4] + 0.4), "next tick on the grid, no catch-up burst"
+    assert all(b - a == pytest.approx(0.1) for a, b in zip(wakes[5:-1], wakes[6:-1], strict=False))
+
+
+async def test_a_lost_device_is_stopped_and_recovered(tmp_path):
+    loop, device, agent, _ = build(tmp_path)
+    orig = device.read_state
+    n = [0]
+
+    async def flaky_read():
+        n[0] += 1
+        if 20 <= n[0] < 25:
+            raise DeviceError("link down")
+        return await orig()
+
+    device.read_state = flaky_read
+    records = await loop.run(4)
+    assert [r.outcome for r in records].count("aborted") == 1
+    assert len(records) == 4
+
+
+def run_cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "gripdrive", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+def test_cli_fast_run_exits_0_with_a_json_summary(tmp_path):
+    log = tmp_path / "run.jsonl"
+    out = run_cli("run", "--device", "sim", "--episodes", "3", "--fast", "--json", "--log", str(log),
+                  "--save", str(tmp_path / "a.npz"))
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["episodes"] == 3 and summary["agent"] == "siv"
+    kinds = [json.loads(line)["type"] for line in log.read_text().splitlines()]
+    assert kinds[0] == "run" and kinds.count("episode") == 3 and kinds[-1] == "summary"
+    load(tmp_path / "a.npz")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["run", "--episodes", "0"], "--episodes"),
+    (["run", "--device", "toaster"], "--device"),
+    (["run", "--fast", "--realtime"], "--realtime"),
+    (["run", "--bogus"], "--bogus"),
+])
+def test_bad_flags_exit_2_with_one_line(args, needle):
+    out = run_cli(*args)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and needle in lines[0], out.stderr
+
+
+def test_bad_config_exits_2_with_one_line_naming_the_field(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text("[learner]\nepsilon = 7\n")
+    out = run_cli("run", "--fast", "--episodes", "1", "--config", str(cfg))
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "learner.epsilon" in lines[0]
+
+
+def test_corrupt_load_file_exits_2(tmp_path):
+    bad = tmp_path / "a.npz"
+    bad.write_bytes(b"garbage")
+    out = run_cli("run", "--fast", "--episodes", "1", "--load", str(bad))
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
