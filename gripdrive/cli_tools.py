@@ -1,8 +1,21 @@
-"""Sub-commands beyond ``run``; each adds its parser here and imports its code only when it runs."""
+"""Sub-commands beyond ``run``; each registers its parser here and loads its code only when it runs."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from typing import Any
 
-PARSERS: list[Callable[[Any], None]] = []
+
+def _sim_hand(sub: Any) -> None:
+    from sim_devices.can_hand import add_parser
+
+    add_parser(sub)
+
+
+def _monitor(sub: Any) -> None:
+    from .monitor import add_parser
+
+    add_parser(sub)
+
+
+PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor]

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any, Protocol
 
 from .clock import Clock
-from .devices.base import Command, CommandKind, Device, DeviceError, DeviceState, Lifecycle
+from .devices.base import Command, CommandKind, Device, DeviceError, DeviceFault, DeviceState, Lifecycle
 from .episode import EpisodeTracker, action_command
 from .learner import SarsaAgent, save
 from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
@@ -216,6 +216,8 @@ class ControlLoop:
 
     async def _tick(self, now: float) -> None:
         state = await self.device.read_state()
+        if state.faulted:
+            raise DeviceFault(state.faults)
         presses = self.feedback.drain()
         hand = self.classifier.classify(self.sensor.latest() if self.sensor else None, now)
         command: Command

@@ -33,7 +33,16 @@ async def build(settings: Settings, args: argparse.Namespace, task: Task, clock:
     device, place = await _device(settings, args, task, stack)
     source = SimEpisodes(place, user, spec.n_objects, seed=seed + 2)
     sensor = await _sensor(settings, args, user, stack)
+    observers: list[LoopObserver] = [UserWatches(user)]
     presses: list[ExplicitFeedback] = [user]
+    if args.device == "can":
+        # The simulated user presses the hand's own button (through the emulator's test port), so presses
+        # reach the learner over the real BUTTON frames.
+        from .devices.can import CanHand
+
+        assert isinstance(device, CanHand)
+        observers.append(PressesToButton(user, device))
+        presses = [device.button]
     if args.keyboard:
         from .sensing.keyboard import SpaceBar
 
@@ -41,7 +50,20 @@ async def build(settings: Settings, args: argparse.Namespace, task: Task, clock:
         await bar.start()
         stack.push_async_callback(bar.close)
         presses.append(bar)
-    return device, sensor, CombinedFeedback(*presses), source, [UserWatches(user)]
+    return device, sensor, CombinedFeedback(*presses), source, observers
+
+
+class PressesToButton:
+    """After the user watched the hand, forward its presses to the emulated hand's button."""
+
+    def __init__(self, user: ExplicitFeedback, hand) -> None:  # type: ignore[no-untyped-def]
+        self.user, self.hand = user, hand
+
+    def after_command(self, state: object, tick: int) -> None:
+        from .protocol import SimOp
+
+        for _ in self.user.drain():
+            self.hand.sim(SimOp.PRESS_BUTTON)
 
 
 async def _device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack):  # type: ignore[no-untyped-def]

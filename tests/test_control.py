@@ -15,8 +15,6 @@ from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
 
-
-
 def build(tmp_path, clock=None, device_cls=SimArmDevice, **loop_kw):
     spec = TaskSpec()
     task = Task(spec)

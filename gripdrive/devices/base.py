@@ -135,8 +135,9 @@ class DeviceLost(DeviceError):
 class Device(ABC):
     """An async hand. Subclasses implement the protected hooks; see the module docstring."""
 
-    def __init__(self, command_timeout_s: float = 0.5) -> None:
+    def __init__(self, command_timeout_s: float = 0.5, connect_timeout_s: float | None = None) -> None:
         self.command_timeout_s = command_timeout_s
+        self.connect_timeout_s = connect_timeout_s if connect_timeout_s is not None else 4 * command_timeout_s
         self.lifecycle = Lifecycle.UNCONFIGURED
         self._capabilities: Capabilities | None = None
         self._last_state = DeviceState()
@@ -176,7 +177,7 @@ class Device(ABC):
         if self.lifecycle is Lifecycle.CLOSED:
             raise NotActiveError("device is closed")
         if self.lifecycle is Lifecycle.UNCONFIGURED:
-            self._capabilities = await self._bounded(self._connect(), "connect")
+            self._capabilities = await self._bounded(self._connect(), "connect", self.connect_timeout_s)
             self.lifecycle = Lifecycle.INACTIVE
         return self.capabilities
 
@@ -282,11 +283,12 @@ class Device(ABC):
             raise NotActiveError(f"device is {self.lifecycle.value}; needs "
                                  f"{' or '.join(s.value for s in states)}")
 
-    async def _bounded(self, awaitable, what: str):  # type: ignore[no-untyped-def]
+    async def _bounded(self, awaitable, what: str, timeout_s: float | None = None):  # type: ignore[no-untyped-def]
+        limit = self.command_timeout_s if timeout_s is None else timeout_s
         try:
-            return await asyncio.wait_for(awaitable, self.command_timeout_s)
+            return await asyncio.wait_for(awaitable, limit)
         except TimeoutError:
-            raise CommandTimeout(f"{what}: no completion within {self.command_timeout_s:.3f} s") from None
+            raise CommandTimeout(f"{what}: no completion within {limit:.3f} s") from None
 
     def latch(self, faults: Fault) -> None:
         """Record faults seen outside a command (e.g. a heartbeat supervisor): motion is refused from now."""

@@ -1,0 +1,371 @@
+"""CanHand: a Device over any python-can interface, speaking firmware_protocol.md.
+
+* Frames arrive through python-can's Notifier on the asyncio loop (the socket's fileno for SocketCAN, a
+  reader thread handing over with ``call_soon_threadsafe`` elsewhere) and are checked by the shared codec.
+* A supervisor task sends the host heartbeat every 100 ms (feeding the hand's 300 ms watchdog) and declares
+  the hand lost when no heartbeat came for ``heartbeat_timeout_s`` (250 ms): COMM_LOST is latched and motion
+  refused until ``clear_fault()`` succeeds on a live link.
+* Commands carry a sequence number. A command is sent, then re-sent with the same number (and a fresh alive
+  counter) after each ``ack_timeout_s``, at most ``retries`` times. The hand applies a number once and
+  answers a repeat with the stored ACK, so a lost ACK never causes a second motion.
+* A reboot (the heartbeat's boot counter changed) puts the driver back to INACTIVE with COMM_LOST latched:
+  the control loop's recovery clears it, re-activates and homes the hand without restarting the process.
+* Error frames with the bus-off bit, and transmit failures, latch BUS_OFF.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import time
+from collections import Counter
+from typing import Any
+
+import can
+
+from ..protocol import (
+    GRIP_NONE,
+    PROTOCOL_VERSION,
+    Decoder,
+    Encoder,
+    Frame,
+    Kind,
+    Limits,
+    NodeState,
+    Opcode,
+    ProtocolError,
+    Result,
+    SimOp,
+)
+from ..sensing.base import PressQueue
+from ..task import TaskSpec
+from .base import (
+    Capabilities,
+    Command,
+    CommandKind,
+    CommandRejected,
+    CommandTimeout,
+    Device,
+    DeviceFault,
+    DeviceLost,
+    DeviceState,
+    Fault,
+    GraspState,
+    Lifecycle,
+    NotActiveError,
+)
+from .canbus import is_bus_off, open_bus
+
+log = logging.getLogger(__name__)
+
+OPCODES = {CommandKind.SELECT_GRIP: Opcode.SELECT_GRIP, CommandKind.STEP: Opcode.STEP,
+           CommandKind.GRASP: Opcode.GRASP, CommandKind.RELEASE: Opcode.RELEASE, CommandKind.STOP: Opcode.STOP,
+           CommandKind.HOME: Opcode.HOME}
+
+
+class CanHand(Device):
+    def __init__(self, spec: TaskSpec, interface: str = "socketcan", channel: str = "vcan0",
+                 bitrate: int = 1_000_000, node: int = 1, ack_timeout_s: float = 0.05, retries: int = 3,
+                 heartbeat_timeout_s: float = 0.25, host_heartbeat_s: float = 0.1, command_timeout_s: float = 1.0,
+                 bus: can.BusABC | None = None) -> None:
+        super().__init__(command_timeout_s, connect_timeout_s=max(2.0, 4 * command_timeout_s))
+        self.spec = spec
+        self.interface, self.channel, self.bitrate, self.node = interface, channel, bitrate, node
+        self.ack_timeout_s, self.retries = ack_timeout_s, retries
+        self.heartbeat_timeout_s, self.host_heartbeat_s = heartbeat_timeout_s, host_heartbeat_s
+        self.bus = bus
+        self._own_bus = bus is None
+        self.encoder = Encoder(node)
+        self.decoder = Decoder(node, "host", Limits(spec.n_grips, spec.positions))
+        self.button = PressQueue("can-button")
+        self.stats: Counter[str] = Counter()
+        self._notifier: can.Notifier | None = None
+        self._supervisor: asyncio.Task[None] | None = None
+        self._pending: dict[int, asyncio.Future[Frame]] = {}
+        self._seq = 0
+        self._view: dict[str, int] | None = None  # newest of STATUS and ACK: position, grip, grasp, faults
+        self._acked_seq: int | None = None
+        self._version: Frame | None = None
+        self._node_state = NodeState.BOOT
+        self._host_faults = Fault.NONE
+        self._last_heartbeat: float | None = None
+        self._boot_count: int | None = None
+        self._button_count: int | None = None
+        self._lost = False
+        self._reset_pending = False
+        self._version_wanted = False
+        self.lost_at: float | None = None
+        self._link_ok = asyncio.Event()
+        self._version_seen = asyncio.Event()
+
+    @classmethod
+    def from_settings(cls, settings: Any, spec: TaskSpec) -> CanHand:
+        """From a ``[can]`` settings section (gripdrive.config.CanSettings)."""
+        return cls(spec, settings.interface, settings.channel, settings.bitrate, settings.node_id,
+                   ack_timeout_s=settings.command_timeout_s, retries=settings.retries,
+                   heartbeat_timeout_s=settings.heartbeat_timeout_s)
+
+    # ----- Device hooks ---------------------------------------------------------------------------------------
+    async def _connect(self) -> Capabilities:
+        loop = asyncio.get_running_loop()
+        if self.bus is None:
+            try:
+                self.bus = open_bus(self.interface, self.channel, self.bitrate, node=self.node)
+            except (can.CanError, OSError, ValueError) as e:
+                raise DeviceLost(f"cannot open {self.interface}:{self.channel}: {e}") from None
+        self._notifier = can.Notifier(self.bus, [self._on_message], timeout=0.05, loop=loop)
+        self._supervisor = loop.create_task(self._supervise())
+        try:
+            await asyncio.wait_for(self._link_ok.wait(), self.connect_timeout_s / 2)
+        except TimeoutError:
+            raise DeviceLost(f"no heartbeat from node {self.node} on {self.channel}") from None
+        self._version_wanted = True
+        await self._send_command(Opcode.REQUEST_VERSION)
+        try:
+            await asyncio.wait_for(self._version_seen.wait(), self.ack_timeout_s * (1 + self.retries))
+        except TimeoutError:
+            raise DeviceLost(f"node {self.node} sent no version frame") from None
+        self._check_version()
+        return Capabilities(self.spec.grip_widths_mm, self.spec.positions, name=f"can-node{self.node}")
+
+    def _check_version(self) -> None:
+        v = self._version
+        assert v is not None
+        if v["proto_major"] != PROTOCOL_VERSION[0]:
+            raise DeviceFault(Fault.INTERNAL, f"hand speaks protocol {v['proto_major']}.{v['proto_minor']}, "
+                                              f"this host {PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]}")
+        if (v["n_grips"], v["positions"]) != (self.spec.n_grips, self.spec.positions):
+            raise DeviceFault(Fault.INTERNAL, f"hand has {v['n_grips']} grips and {v['positions']} positions; "
+                                              f"settings say {self.spec.n_grips} and {self.spec.positions}")
+
+    async def _activate(self) -> None:
+        await self._expect_ok(Opcode.ACTIVATE)
+
+    async def _deactivate(self) -> None:
+        if not self._lost:
+            await self._expect_ok(Opcode.DEACTIVATE)
+
+    async def _clear_fault(self) -> DeviceState:
+        if self._lost:
+            raise DeviceLost(f"node {self.node} is not sending heartbeats")
+        await self._expect_ok(Opcode.CLEAR_FAULT)
+        self._host_faults = Fault.NONE
+        self._reset_pending = False
+        return self._snapshot()
+
+    async def _read_state(self) -> DeviceState:
+        if self._lost:
+            raise DeviceLost(f"node {self.node}: no heartbeat for > {self.heartbeat_timeout_s * 1e3:.0f} ms")
+        return self._snapshot()
+
+    async def _execute(self, command: Command) -> DeviceState:
+        opcode = OPCODES[command.kind]
+        if self._lost and command.kind is not CommandKind.STOP:
+            raise DeviceLost(f"node {self.node} is lost")
+        await self._expect_ok(opcode, command.arg)
+        return self._snapshot()
+
+    async def _close(self) -> None:
+        if self._supervisor is not None:
+            self._supervisor.cancel()
+            try:
+                await self._supervisor
+            except asyncio.CancelledError:
+                pass
+        if self._notifier is not None:
+            self._notifier.stop()
+        if self.bus is not None and self._own_bus:
+            self.bus.shutdown()
+        for fut in self._pending.values():
+            fut.cancel()
+
+    # ----- sim-only controls (the emulator's test port) ---------------------------------------------------------
+    def sim_place_object(self, object_class: int) -> None:
+        self.sim(SimOp.PLACE_OBJECT, object_class)
+
+    def sim(self, op: SimOp, arg: int = 0, arg2: int = 0) -> None:
+        self._send(Kind.SIM, op=int(op), arg=arg, arg2=arg2)
+
+    # ----- commands -------------------------------------------------------------------------------------------
+    async def _expect_ok(self, opcode: Opcode, arg: int = 0) -> Frame:
+        ack = await self._send_command(opcode, arg)
+        result = Result(ack["result"])
+        if result is Result.OK:
+            return ack
+        if result is Result.FAULT_LATCHED:
+            raise DeviceFault(self._snapshot().faults or Fault.INTERNAL, f"{opcode.name}: hand has a fault latched")
+        if result is Result.NOT_OPERATIONAL:
+            if self.lifecycle is Lifecycle.ACTIVE:  # we had activated it: it must have restarted
+                self._on_device_reset("not operational any more")
+            raise NotActiveError(f"{opcode.name}: hand is not operational")
+        raise CommandRejected(f"{opcode.name}: {result.name.lower()}")
+
+    async def _send_command(self, opcode: Opcode, arg: int = 0) -> Frame:
+        """Send with retries under one sequence number; the final ACK (raises CommandTimeout)."""
+        self._seq = (self._seq + 1) & 0xFF
+        seq = self._seq
+        loop = asyncio.get_running_loop()
+        fut: asyncio.Future[Frame] = loop.create_future()
+        self._pending[seq] = fut
+        try:
+            for attempt in range(1 + self.retries):
+                if attempt:
+                    self.stats["retries"] += 1
+                self._send(Kind.COMMAND, seq=seq, opcode=int(opcode), arg=arg)
+                try:
+                    ack = await asyncio.wait_for(asyncio.shield(fut), self.ack_timeout_s)
+                except TimeoutError:
+                    continue
+                while Result(ack["result"]) is Result.IN_PROGRESS:  # the final ACK follows
+                    fut = loop.create_future()
+                    self._pending[seq] = fut
+                    ack = await fut  # bounded by the Device's command timeout
+                return ack
+            raise CommandTimeout(f"{opcode.name}: no ACK from node {self.node} after {1 + self.retries} tries")
+        finally:
+            self._pending.pop(seq, None)
+
+    def _send(self, kind: Kind, **values: int) -> None:
+        assert self.bus is not None
+        can_id, data = self.encoder.encode(kind, **values)
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False), timeout=0.01)
+            self.stats[f"tx_{kind.value}"] += 1
+        except can.CanError as e:
+            self.stats["tx_errors"] += 1
+            log.warning("send failed: %s", e)
+            self._host_faults |= Fault.BUS_OFF
+            self._publish()
+
+    # ----- receive --------------------------------------------------------------------------------------------
+    def _on_message(self, msg: can.Message) -> None:
+        if msg.is_error_frame:
+            self.stats["error_frames"] += 1
+            if is_bus_off(msg):
+                self._host_faults |= Fault.BUS_OFF
+                self._publish()
+            return
+        try:
+            frame = self.decoder.decode(msg.arbitration_id, bytes(msg.data), extended=msg.is_extended_id,
+                                        remote=msg.is_remote_frame)
+        except ProtocolError as e:
+            log.debug("rejected: %s", e)
+            return
+        if frame is None:
+            return
+        handler = getattr(self, f"_on_{frame.kind.value}", None)
+        if handler is not None:
+            handler(frame)
+
+    def _on_ack(self, frame: Frame) -> None:
+        fut = self._pending.get(frame["seq"])
+        if frame["replay"]:
+            self.stats["ack_replays"] += 1
+        if fut is None or fut.done():
+            return
+        if frame["result"] == Result.OK and self._view is not None:
+            # The ACK is sent after the command took effect: its position is newer than any STATUS so far.
+            self._view.update(position=frame["position"], grip=frame["grip"], grasp=frame["grasp"])
+            self._acked_seq = frame["seq"]
+            self._publish()
+        fut.set_result(frame)
+
+    def _on_status(self, frame: Frame) -> None:
+        self._node_state = NodeState(frame["state"])
+        if self._seq == 0 and frame["last_seq"]:
+            self._seq = frame["last_seq"]  # a new host continues the hand's numbering: no false duplicates
+        acked = self._acked_seq
+        stale = acked is not None and 0 < ((acked - frame["last_seq"]) & 0xFF) < 128
+        if self._view is None or not stale:
+            self._view = dict(frame.values)
+        else:  # sent before our last command was applied: only its faults and state are news
+            self._view.update(faults=frame["faults"], state=frame["state"])
+        self._publish()
+
+    @property
+    def last_heartbeat(self) -> float | None:
+        return self._last_heartbeat
+
+    def _on_heartbeat(self, frame: Frame) -> None:
+        now = time.monotonic()
+        boot = frame["boot_count"]
+        if self._boot_count is not None and boot != self._boot_count:
+            self._on_device_reset(f"boot count {self._boot_count} -> {boot}")
+        self._boot_count = boot
+        self._last_heartbeat = now
+        self._node_state = NodeState(frame["state"])
+        if self._lost:
+            log.info("node %d heartbeat back", self.node)
+            self._lost = False
+        self._link_ok.set()
+
+    def _on_version(self, frame: Frame) -> None:
+        unsolicited = self._version is not None and not self._version_wanted
+        self._version = frame
+        self._version_wanted = False
+        self._version_seen.set()
+        if unsolicited:  # sent at the end of boot: the hand restarted
+            self._on_device_reset("unsolicited version frame")
+
+    def _on_device_reset(self, why: str) -> None:
+        """The hand restarted: it lost its operational state. Latch COMM_LOST once until cleared."""
+        if self._reset_pending:
+            return
+        log.warning("node %d restarted (%s)", self.node, why)
+        self._reset_pending = True
+        self.stats["reboots"] += 1
+        self._host_faults |= Fault.COMM_LOST
+        self._view = None
+        self._acked_seq = None
+        self._button_count = None
+        self._boot_count = None  # adopt the new boot count from the next heartbeat
+        self._seq = 0
+        if self.lifecycle is Lifecycle.ACTIVE:
+            self.lifecycle = Lifecycle.INACTIVE
+        self._publish()
+
+    def _on_button(self, frame: Frame) -> None:
+        count = frame["count"]
+        if self._button_count is not None:
+            for _ in range((count - self._button_count) & 0xFF):  # a lost frame loses no press
+                self.button.push()
+        self._button_count = count
+
+    def _on_fault(self, frame: Frame) -> None:
+        self.stats["fault_frames"] += 1
+        log.warning("node %d fault code %d (faults 0x%02X)", self.node, frame["code"], frame["faults"])
+        self._publish(Fault(frame["faults"]))
+
+    # ----- supervision ----------------------------------------------------------------------------------------
+    async def _supervise(self) -> None:
+        next_beat = 0.0
+        check = 0.005  # the loss is declared at most ~10 ms early, never late: timeout - 2 checks
+        while True:
+            now = time.monotonic()
+            if now >= next_beat:
+                next_beat = now + self.host_heartbeat_s
+                self._send(Kind.HOST_HEARTBEAT, host_state=1)
+            last = self._last_heartbeat
+            if last is not None and not self._lost and now - last > self.heartbeat_timeout_s - 2 * check:
+                log.warning("node %d lost: no heartbeat for %.0f ms", self.node, 1e3 * (now - last))
+                self._lost = True
+                self.lost_at = now
+                self.stats["link_lost"] += 1
+                self._host_faults |= Fault.COMM_LOST
+                self._publish()
+            await asyncio.sleep(check)
+
+    # ----- state ----------------------------------------------------------------------------------------------
+    def _snapshot(self, extra: Fault = Fault.NONE) -> DeviceState:
+        s = self._view
+        device_faults = Fault(s["faults"]) if s is not None else Fault.NONE
+        faults = device_faults | self._host_faults | extra
+        if s is None:
+            return DeviceState(faults=faults)
+        grip = None if s["grip"] == GRIP_NONE else s["grip"]
+        return DeviceState(position=s["position"], grip=grip, moving=s["motion"] != 0,
+                           grasp=GraspState(s["grasp"]), faults=faults)
+
+    def _publish(self, extra: Fault = Fault.NONE) -> None:
+        """Make the newest state (and any fault) visible to the base class's motion check at once."""
+        self._last_state = self._snapshot(extra)

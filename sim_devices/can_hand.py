@@ -1,0 +1,392 @@
+"""The emulated hand firmware: the device side of firmware_protocol.md on any python-can bus.
+
+    gripdrive sim-hand --interface socketcan --channel vcan0 [--node-id 1] [--arm kinematic|pybullet]
+    python -m sim_devices.can_hand --interface virtual --channel demo
+
+It is backed by :class:`sim_devices.hand.SimHand` (the PyBullet arm or the kinematic model), so it obeys the
+same hand rules as every other pretender. It implements the node states, sequence-number idempotency, the
+300 ms watchdog, faults, the user button, and fault injection for tests (through the SIM test port or the
+constructor): dropped, duplicated, delayed and corrupted command frames; a silent heartbeat; a reboot; a
+bus-off.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import logging
+import random
+import time
+from collections import Counter
+from dataclasses import dataclass
+
+import can
+
+from gripdrive.devices.base import Command, CommandKind, CommandRejected, DeviceFault, Direction, Fault
+from gripdrive.devices.canbus import open_bus
+from gripdrive.protocol import (
+    GRIP_NONE,
+    PROTOCOL_VERSION,
+    Decoder,
+    Encoder,
+    FaultCode,
+    Frame,
+    Kind,
+    Limits,
+    Motion,
+    NodeState,
+    Opcode,
+    ProtocolError,
+    Result,
+    SimOp,
+)
+from gripdrive.task import TaskSpec
+
+from .hand import SimHand, make_arm
+
+log = logging.getLogger(__name__)
+
+FIRMWARE_VERSION = (1, 0)
+FAULT_BITS = {FaultCode.ESTOP: Fault.ESTOP, FaultCode.WATCHDOG: Fault.WATCHDOG,
+              FaultCode.OVERCURRENT: Fault.OVERCURRENT, FaultCode.COLLISION: Fault.COLLISION,
+              FaultCode.BUS_OFF: Fault.BUS_OFF, FaultCode.INTERNAL: Fault.INTERNAL,
+              FaultCode.POSITION: Fault.POSITION}
+MOTION_OPCODES = {Opcode.SELECT_GRIP: CommandKind.SELECT_GRIP, Opcode.STEP: CommandKind.STEP,
+                  Opcode.GRASP: CommandKind.GRASP, Opcode.RELEASE: CommandKind.RELEASE, Opcode.HOME: CommandKind.HOME}
+
+
+@dataclass
+class LinkFaults:
+    """Faults applied to received command frames (seeded)."""
+
+    rate: float = 0.0
+    drop: bool = False
+    duplicate: bool = False
+    delay: bool = False
+    corrupt: bool = False
+    delay_s: tuple[float, float] = (0.03, 0.12)
+
+
+class FirmwareEmulator:
+    def __init__(self, bus: can.BusABC, node: int = 1, spec: TaskSpec | None = None, arm: str = "kinematic",
+                 seed: int = 0, status_hz: float = 20.0, heartbeat_hz: float = 10.0, watchdog_s: float = 0.28,
+                 boot_s: float = 0.05) -> None:
+        self.bus, self.node = bus, node
+        self.spec = spec or TaskSpec()
+        self.hand = SimHand(self.spec, make_arm(self.spec, arm, seed))
+        self.rng = random.Random(seed)
+        self.status_period, self.heartbeat_period = 1.0 / status_hz, 1.0 / heartbeat_hz
+        self.watchdog_s, self.boot_s = watchdog_s, boot_s
+        self.link = LinkFaults()
+        self.limits = Limits(self.spec.n_grips, self.spec.positions)
+        self.boot_count = 0
+        self.applied: list[tuple[int, int, int]] = []  # (seq, opcode, arg) in the order applied
+        self.tx_count: Counter[str] = Counter()
+        self.fault_log: list[tuple[float, FaultCode]] = []  # (time, code) of every latched fault
+        self._silent_until = 0.0
+        self._heartbeat_off_until = 0.0
+        self._button_count = 0
+        self._tasks: list[asyncio.Task[None]] = []
+        self._notifier: can.Notifier | None = None
+        self._boot()
+
+    # ----- node life ----------------------------------------------------------------------------------------
+    def _boot(self) -> None:
+        self.state = NodeState.BOOT
+        self.encoder = Encoder(self.node)
+        self.decoder = Decoder(self.node, "device", self.limits)
+        self.hand.place_object(self.hand.object_class)
+        self.hand.clear_faults()
+        self.last_seq: int | None = None
+        self.last_ack: dict[str, int] | None = None
+        self.last_host_frame = time.monotonic()
+        self.booted_at = time.monotonic()
+        self._button_count = 0
+
+    def reboot(self) -> None:
+        self.boot_count = (self.boot_count + 1) & 0xFF
+        self._boot()
+
+    @property
+    def faults(self) -> Fault:
+        return self.hand.faults
+
+    def latch(self, code: FaultCode, detail: int = 0) -> None:
+        self.fault_log.append((time.monotonic(), code))
+        self.hand.latch(FAULT_BITS[code])
+        self.state = NodeState.FAULT
+        self._send(Kind.FAULT, code=int(code), faults=int(self.faults), detail=detail)
+
+    # ----- running --------------------------------------------------------------------------------------------
+    async def start(self) -> None:
+        loop = asyncio.get_running_loop()
+        self._notifier = can.Notifier(self.bus, [self._on_message], timeout=0.05, loop=loop)
+        self._tasks = [loop.create_task(self._periodic())]
+
+    async def stop(self) -> None:
+        for t in self._tasks:
+            t.cancel()
+        for t in self._tasks:
+            try:
+                await t
+            except asyncio.CancelledError:
+                pass
+        self._tasks = []
+        if self._notifier is not None:
+            self._notifier.stop()
+            self._notifier = None
+
+    async def serve_forever(self) -> None:
+        await self.start()
+        try:
+            await asyncio.Event().wait()
+        finally:
+            await self.stop()
+
+    async def _periodic(self) -> None:
+        next_status = next_heartbeat = time.monotonic()
+        while True:
+            now = time.monotonic()
+            if self.state is NodeState.BOOT and now - self.booted_at >= self.boot_s:
+                self.state = NodeState.PRE_OPERATIONAL
+                self._send_version()
+            if self.state is NodeState.OPERATIONAL and now - self.last_host_frame > self.watchdog_s:
+                log.info("watchdog: no host frame for %.0f ms; stopping", 1e3 * (now - self.last_host_frame))
+                self.hand.arm.stop()
+                self.latch(FaultCode.WATCHDOG, int(1e3 * (now - self.last_host_frame)))
+            if now >= next_heartbeat:
+                next_heartbeat = now + self.heartbeat_period
+                if now >= self._heartbeat_off_until:
+                    uptime = int((now - self.booted_at) * 10) & 0xFFFF
+                    self._send(Kind.HEARTBEAT, state=int(self.state), boot_count=self.boot_count, uptime=uptime)
+            if now >= next_status and self.state is not NodeState.BOOT:
+                next_status = now + self.status_period
+                self._send_status()
+            await asyncio.sleep(0.005)
+
+    # ----- transmit -------------------------------------------------------------------------------------------
+    def _send(self, kind: Kind, **values: int) -> None:
+        if time.monotonic() < self._silent_until:
+            return
+        can_id, data = self.encoder.encode(kind, **values)
+        self._transmit(can_id, data, kind.value)
+
+    def _transmit(self, can_id: int, data: bytes, what: str) -> None:
+        try:
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+            self.tx_count[what] += 1
+        except can.CanError as e:
+            log.warning("tx %s failed: %s", what, e)
+
+    def _send_status(self) -> None:
+        h = self.hand
+        self._send(Kind.STATUS, state=int(self.state), position=h.position,
+                   grip=GRIP_NONE if h.grip is None else h.grip, motion=int(Motion.IDLE), grasp=int(h.grasp_state),
+                   faults=int(h.faults), last_seq=self.last_seq or 0)
+
+    def _send_version(self) -> None:
+        self._send(Kind.VERSION, proto_major=PROTOCOL_VERSION[0], proto_minor=PROTOCOL_VERSION[1],
+                   fw_major=FIRMWARE_VERSION[0], fw_minor=FIRMWARE_VERSION[1], n_grips=self.spec.n_grips,
+                   positions=self.spec.positions)
+
+    def press_button(self) -> None:
+        self._button_count = (self._button_count + 1) & 0xFF
+        t_ms = int((time.monotonic() - self.booted_at) * 1000) & 0xFFFF
+        self._send(Kind.BUTTON, count=self._button_count, t_ms=t_ms)
+
+    # ----- receive --------------------------------------------------------------------------------------------
+    def _on_message(self, msg: can.Message) -> None:
+        if time.monotonic() < self._silent_until:
+            return  # bus-off: the controller hears nothing
+        data = bytes(msg.data)
+        link = self.link
+        if link.rate and msg.arbitration_id == 0x100 + self.node and self.rng.random() < link.rate:
+            kinds = [k for k, on in (("drop", link.drop), ("duplicate", link.duplicate), ("delay", link.delay),
+                                     ("corrupt", link.corrupt)) if on]
+            fault = self.rng.choice(kinds) if kinds else None
+            if fault == "drop":
+                return
+            if fault == "corrupt":
+                bit = self.rng.randrange(len(data) * 8)
+                data = bytes(b ^ (1 << (bit % 8)) if i == bit // 8 else b for i, b in enumerate(data))
+            if fault == "delay":
+                asyncio.get_running_loop().call_later(self.rng.uniform(*link.delay_s), self._receive, msg, data)
+                return
+            if fault == "duplicate":
+                self._receive(msg, data)
+        self._receive(msg, data)
+
+    def _receive(self, msg: can.Message, data: bytes) -> None:
+        try:
+            frame = self.decoder.decode(msg.arbitration_id, data, extended=msg.is_extended_id,
+                                        remote=msg.is_remote_frame, error=msg.is_error_frame)
+        except ProtocolError as e:
+            log.debug("rejected frame: %s", e)
+            return
+        if frame is None:
+            return
+        if frame.kind is Kind.SIM:
+            self._sim(frame)
+            return
+        if self.state is NodeState.BOOT:
+            return
+        self.last_host_frame = time.monotonic()
+        if frame.kind is Kind.COMMAND:
+            self._command(frame)
+
+    def _command(self, frame: Frame) -> None:
+        seq, op, arg = frame["seq"], Opcode(frame["opcode"]), frame["arg"]
+        if self.last_seq is not None and self.last_ack is not None:
+            behind = (self.last_seq - seq) & 0xFF
+            if behind == 0:  # a retry of the command already applied: answer again, do not apply again
+                self._send(Kind.ACK, replay=1, **self.last_ack)
+                self.tx_count["ack-replay"] += 1
+                return
+            if behind < 128:
+                self._ack(seq, op, Result.STALE, remember=False)
+                return
+        result = self._apply(op, arg)
+        if result is Result.OK:
+            self.applied.append((seq, int(op), arg))
+        self.last_seq = seq
+        self._ack(seq, op, result)
+        self._send_status()
+
+    def _apply(self, op: Opcode, arg: int) -> Result:
+        h = self.hand
+        if op is Opcode.STOP:
+            h.arm.stop()
+            return Result.OK
+        if op is Opcode.REQUEST_VERSION:
+            self._send_version()
+            return Result.OK
+        if op is Opcode.ESTOP:
+            h.arm.stop()
+            self.latch(FaultCode.ESTOP)
+            return Result.OK
+        if op is Opcode.CLEAR_FAULT:
+            h.clear_faults()
+            if self.state is NodeState.FAULT:
+                self.state = NodeState.PRE_OPERATIONAL
+            return Result.OK
+        if op is Opcode.DEACTIVATE:
+            h.arm.stop()
+            if self.state is NodeState.OPERATIONAL:
+                self.state = NodeState.PRE_OPERATIONAL
+            return Result.OK
+        if self.faults:
+            return Result.FAULT_LATCHED
+        if op is Opcode.ACTIVATE:
+            self.state = NodeState.OPERATIONAL
+            return Result.OK
+        if self.state is not NodeState.OPERATIONAL:
+            return Result.NOT_OPERATIONAL
+        kind = MOTION_OPCODES[op]
+        if kind is CommandKind.SELECT_GRIP and not 0 <= arg < self.spec.n_grips:
+            return Result.BAD_ARGUMENT
+        if kind is CommandKind.STEP and arg not in (int(Direction.TOWARD_OBJECT), int(Direction.TOWARD_STATION)):
+            return Result.BAD_ARGUMENT
+        try:
+            h.execute(Command(kind, arg))
+        except CommandRejected:
+            return Result.REJECTED
+        except DeviceFault:
+            return Result.FAULT_LATCHED
+        return Result.OK
+
+    def _ack(self, seq: int, op: Opcode, result: Result, remember: bool = True) -> None:
+        h = self.hand
+        values = {"seq": seq, "opcode": int(op), "result": int(result), "position": h.position,
+                  "grip": GRIP_NONE if h.grip is None else h.grip, "grasp": int(h.grasp_state)}
+        self._send(Kind.ACK, **values)
+        if remember:
+            self.last_ack = values
+
+    # ----- the test port ----------------------------------------------------------------------------------------
+    def _sim(self, frame: Frame) -> None:
+        op, arg, arg2 = SimOp(frame["op"]), frame["arg"], frame["arg2"]
+        now = time.monotonic()
+        if op is SimOp.PLACE_OBJECT:
+            if 0 <= arg < self.spec.n_objects:
+                self.hand.place_object(arg)
+        elif op is SimOp.PRESS_BUTTON:
+            self.press_button()
+        elif op is SimOp.INJECT_FAULT:
+            if arg in FAULT_BITS:
+                self.latch(FaultCode(arg))
+        elif op is SimOp.STOP_HEARTBEAT:
+            self._heartbeat_off_until = now + arg if arg else float("inf")
+        elif op is SimOp.RESUME_HEARTBEAT:
+            self._heartbeat_off_until = 0.0
+        elif op is SimOp.REBOOT:
+            self.reboot()
+        elif op is SimOp.BUS_OFF:
+            self._transmit(0x040, bytes(8), "error")  # where the interface allows, an error frame first
+            self._silent_until = now + max(1, arg)
+        elif op is SimOp.LINK_FAULTS:
+            self.link = LinkFaults(rate=arg / 100, drop=bool(arg2 & 1), duplicate=bool(arg2 & 2),
+                                   delay=bool(arg2 & 4), corrupt=bool(arg2 & 8))
+
+
+def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+    p = sub.add_parser("sim-hand", help="run the emulated hand firmware on a CAN bus",
+                       description="The device side of firmware_protocol.md, backed by the simulated hand.")
+    add_arguments(p)
+    p.set_defaults(func=cmd_sim_hand)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("--channel", default="vcan0", help="CAN channel (default vcan0)")
+    p.add_argument("--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000])
+    p.add_argument("--node-id", type=int, default=1, help="node id 1-15 (default 1)")
+    p.add_argument("--arm", choices=["kinematic", "pybullet"], default="kinematic",
+                   help="hand model: kinematic (light, default) or the PyBullet arm")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", help="settings file (TOML): the [task] section sets grips and positions")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+
+
+def cmd_sim_hand(args: argparse.Namespace) -> int:
+    from gripdrive.config import load_settings
+
+    settings = load_settings(args.config)
+    if not 1 <= args.node_id <= 15:
+        from gripdrive.cli import UsageError
+
+        raise UsageError(f"--node-id {args.node_id}: must be 1-15")
+    bus = open_bus(args.interface, args.channel, args.bitrate, node=args.node_id)
+    emulator = FirmwareEmulator(bus, args.node_id, settings.task.spec(), arm=args.arm, seed=args.seed)
+    print(f"sim-hand: node {args.node_id} on {args.interface}:{args.channel} ({args.arm} arm); Ctrl-C stops",
+          flush=True)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        await emulator.start()
+        try:
+            await stop.wait()
+        finally:
+            await emulator.stop()
+
+    try:
+        asyncio.run(main())
+    finally:
+        bus.shutdown()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m sim_devices.can_hand", description=__doc__.splitlines()[0])
+    add_arguments(parser)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING - 10 * args.verbose, format="%(levelname)s %(name)s: %(message)s")
+    return cmd_sim_hand(args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
