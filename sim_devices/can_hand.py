@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import contextlib
 import logging
 import random
 import time
@@ -127,10 +128,8 @@ class FirmwareEmulator:
         for t in self._tasks:
             t.cancel()
         for t in self._tasks:
-            try:
+            with contextlib.suppress(asyncio.CancelledError):
                 await t
-            except asyncio.CancelledError:
-                pass
         self._tasks = []
         if self._notifier is not None:
             self._notifier.stop()
@@ -158,7 +157,8 @@ class FirmwareEmulator:
                 next_heartbeat = now + self.heartbeat_period
                 if now >= self._heartbeat_off_until:
                     uptime = int((now - self.booted_at) * 10) & 0xFFFF
-                    self._send(Kind.HEARTBEAT, state=int(self.state), boot_count=self.boot_count, uptime=uptime)
+                    self._send(Kind.HEARTBEAT, state=int(self.state), boot_count=self.boot_count, uptime=uptime,
+                               button_count=self._button_count)
             if now >= next_status and self.state is not NodeState.BOOT:
                 next_status = now + self.status_period
                 self._send_status()

@@ -115,10 +115,10 @@ async def test_lossy_link_never_applies_a_command_twice_or_out_of_order(mask):
 
 async def test_button_presses_arrive_even_when_a_button_frame_is_lost():
     async with hand_and_emulator() as (hand, emu):
+        emu.press_button()  # a press before the host listened: old, not delivered
         await hand.connect()
-        emu.press_button()  # sync the count
         await asyncio.sleep(0.02)
-        hand.button.drain()
+        assert hand.button.drain() == []
         emu.press_button()
         emu._silent_until = float("inf")
         emu.press_button()  # this frame never leaves the hand

@@ -16,6 +16,7 @@
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import logging
 import time
 from collections import Counter
@@ -168,10 +169,8 @@ class CanHand(Device):
     async def _close(self) -> None:
         if self._supervisor is not None:
             self._supervisor.cancel()
-            try:
+            with contextlib.suppress(asyncio.CancelledError):
                 await self._supervisor
-            except asyncio.CancelledError:
-                pass
         if self._notifier is not None:
             self._notifier.stop()
         if self.bus is not None and self._own_bus:
@@ -292,6 +291,8 @@ class CanHand(Device):
         if self._boot_count is not None and boot != self._boot_count:
             self._on_device_reset(f"boot count {self._boot_count} -> {boot}")
         self._boot_count = boot
+        if self._button_count is None:
+            self._button_count = frame["button_count"]  # the baseline: presses before we listened are old
         self._last_heartbeat = now
         self._node_state = NodeState(frame["state"])
         if self._lost:
@@ -326,9 +327,9 @@ class CanHand(Device):
 
     def _on_button(self, frame: Frame) -> None:
         count = frame["count"]
-        if self._button_count is not None:
-            for _ in range((count - self._button_count) & 0xFF):  # a lost frame loses no press
-                self.button.push()
+        known = self._button_count if self._button_count is not None else (count - 1) & 0xFF
+        for _ in range((count - known) & 0xFF):  # counted, so a lost BUTTON frame loses no press
+            self.button.push()
         self._button_count = count
 
     def _on_fault(self, frame: Frame) -> None:

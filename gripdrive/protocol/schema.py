@@ -157,6 +157,7 @@ LAYOUT: dict[Kind, tuple[Field, ...]] = {
         Field("state", _b(1), 8, choices=NodeState, maximum=3),
         Field("boot_count", _b(2), 8),
         Field("uptime", _b(3), 16, unit="100 ms"),
+        Field("button_count", _b(5), 8),
     ),
     Kind.HOST_HEARTBEAT: (
         Field("host_state", _b(1), 8, minimum=1, maximum=2),
