@@ -70,6 +70,9 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--interface", help="python-can interface for --device can (socketcan, slcan, pcan, virtual)")
     p.add_argument("--channel", help="CAN channel for --device can (e.g. vcan0)")
     p.add_argument("--node-id", type=int, help="CAN node id of the hand (1-15)")
+    p.add_argument("--emulate", action="store_true",
+                   help="with --device can: run the emulated hand in this process on the same bus (try the CAN "
+                        "path without hardware, e.g. --interface virtual)")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (repeatable)")
     p.set_defaults(func=cmd_run)
 
@@ -103,6 +106,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     settings = load_settings(args.config, run_overrides(args))
     if args.fast and args.sensor != "sim":
         raise UsageError("--fast needs the simulated user (--sensor sim): a real sensor runs in real time")
+    if args.emulate and args.device != "can":
+        raise UsageError("--emulate needs --device can")
     if args.load is not None and not args.load.exists():
         raise UsageError(f"--load {args.load}: no such file")
     from .runner import Run

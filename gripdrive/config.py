@@ -57,13 +57,14 @@ class LearnerSettings(_Section):
     numtilings: int = Field(8, ge=1, le=64)
     table_size: int = Field(512, ge=8, le=1 << 20)
     alpha_per_feature: bool = True
+    bias: bool = Field(True, description="the seed's bias feature: one always-active weight per action")
 
     def agent_config(self, n_actions: int, seed: int) -> AgentConfig:
         return AgentConfig(n_actions=n_actions, features=self.features, alpha=self.alpha, gamma=self.gamma,
                            lam=self.lam, epsilon=self.epsilon, policy=self.policy,
                            temperature=self.temperature, trace=self.trace, q_learning=self.q_learning,
                            numtilings=self.numtilings, table_size=self.table_size,
-                           alpha_per_feature=self.alpha_per_feature, seed=seed)
+                           alpha_per_feature=self.alpha_per_feature, bias=self.bias, seed=seed)
 
 
 class ClassifierSettings(_Section):

@@ -78,6 +78,8 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
         return dev, dev.place_object
     from .devices.can import CanHand
 
+    if args.emulate:
+        await _start_emulator(settings, args, spec, stack)
     hand = CanHand.from_settings(settings.can, spec)
     await hand.connect()
     stack.push_async_callback(hand.close)
@@ -89,3 +91,16 @@ async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: Asy
     if args.sensor == "sim":
         return user
     raise UsageError(f"--sensor {args.sensor}: not available in this build")
+
+
+async def _start_emulator(settings: Settings, args: argparse.Namespace, spec, stack: AsyncExitStack) -> None:  # type: ignore[no-untyped-def]
+    from sim_devices.can_hand import FirmwareEmulator
+
+    from .devices.canbus import open_bus
+
+    can = settings.can
+    bus = open_bus(can.interface, can.channel, can.bitrate, node=can.node_id)
+    stack.callback(bus.shutdown)
+    emulator = FirmwareEmulator(bus, can.node_id, spec, arm=args.arm, seed=args.seed)
+    await emulator.start()
+    stack.push_async_callback(emulator.stop)

@@ -3,7 +3,8 @@
 It watches the hand once per tick (``watch``) and behaves like the seed's participant:
 * a grip is on show (selected at the station or carried toward the object): after a gesture delay the user
   turns the right hand thumbs up (roll ≈ -90°) if it is the grip they want for this object, thumbs down
-  (≈ +90°) if not; otherwise the hand rests flat (≈ 0°). Roll noise is Gaussian; with the gesture error
+  (≈ +90°) if not; with no grip the hand rests flat (≈ 0°). Until the delay has passed the hand still shows
+  the verdict on the grip before (a human lags, and so does this user). Roll noise is Gaussian; with the gesture error
   rate the user shows the opposite gesture for that grip; with the dropout rate a tick has no sample
   (hand out of view). The gestures go through the real RollClassifier like any sensor's.
 * the arm heads for the object with an unwanted grip: after a press delay the user presses (once per
@@ -76,8 +77,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
         self.tick = 0
         self._prev: DeviceState | None = None
         self._shown_grip: int | None = None
-        self._gesture_at: int | None = None
-        self._gesture_roll = ROLL_FLAT_DEG
+        self._verdicts: list[tuple[int, float]] = []  # (tick, roll) scheduled by the reaction delay
         self._target_roll = ROLL_FLAT_DEG
         self._press_at: int | None = None
         self._pressed_this_approach = False
@@ -95,7 +95,8 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
             self.preference = p.changed_preference or self._another_preference()
         self._prev = None
         self._shown_grip = None
-        self._gesture_at = self._press_at = None
+        self._press_at = None
+        self._verdicts = []
         self._target_roll = ROLL_FLAT_DEG
         self._pressed_this_approach = False
 
@@ -114,14 +115,16 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
         self.tick = tick
         prev = self._prev
         if state.grip != self._shown_grip:
+            # The verdict on the grip now shown comes after a reaction delay; until then the hand keeps
+            # showing the verdict on whatever grip came before (a lag, not a reset).
             self._shown_grip = state.grip
-            self._gesture_at = tick + rng.randint(*p.gesture_delay_ticks) if state.grip is not None else None
             wrong = rng.random() < p.gesture_error_rate
             liked = self.wants(state.grip) != wrong
-            self._gesture_roll = ROLL_UP_DEG if liked else ROLL_DOWN_DEG
-            self._target_roll = ROLL_FLAT_DEG  # a verdict is about one grip: a new grip cancels it
-        if self._gesture_at is not None and tick >= self._gesture_at:
-            self._target_roll = self._gesture_roll
+            roll = ROLL_FLAT_DEG if state.grip is None else (ROLL_UP_DEG if liked else ROLL_DOWN_DEG)
+            at = tick + rng.randint(*p.gesture_delay_ticks)
+            self._verdicts = [v for v in self._verdicts if v[0] < at] + [(at, roll)]
+        while self._verdicts and self._verdicts[0][0] <= tick:
+            self._target_roll = self._verdicts.pop(0)[1]
         heading_out = prev is not None and state.position > prev.position
         heading_back = prev is not None and state.position < prev.position
         if state.position == 0:
