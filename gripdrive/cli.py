@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, NoReturn
 
 from .config import ConfigError, Settings, load_settings
+from .sensing.base import SensorError
 
 EXIT_USAGE = 2
 EXIT_RUNTIME = 1
@@ -148,12 +149,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, UsageError) as e:
+    except (ConfigError, UsageError, SensorError) as e:
         print(f"gripdrive {args.command}: error: {e}", file=sys.stderr)
         return EXIT_USAGE
     except RuntimeFailure as e:
         print(f"gripdrive {args.command}: {e}", file=sys.stderr)
         return EXIT_RUNTIME
+    except BrokenPipeError:  # the reader of our output went away (| head): not an error of ours
+        sys.stderr.close()
+        return 0
 
 
 class RuntimeFailure(Exception):

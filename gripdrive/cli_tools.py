@@ -18,4 +18,10 @@ def _monitor(sub: Any) -> None:
     add_parser(sub)
 
 
-PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor]
+def _sensor_check(sub: Any) -> None:
+    from .sensor_check import add_parser
+
+    add_parser(sub)
+
+
+PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor, _sensor_check]

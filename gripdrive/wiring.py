@@ -88,10 +88,48 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
 
 async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: AsyncExitStack  # type: ignore[no-untyped-def]
                   ) -> GestureSensor:
+    """The gesture source. With a simulated user and no device address given, the user's hand is served by
+    the matching emulator (Leap v6 WebSocket, serial IMU over TCP), so the real driver is what reads it."""
+    sensor: GestureSensor
     if args.sensor == "sim":
         return user
-    raise UsageError(f"--sensor {args.sensor}: not available in this build")
+    if args.sensor == "leap":
+        from .sensing.leap import LeapWebSocketSensor
 
+        url = args.leap_url
+        if url is None:
+            from sim_devices.leap_server import LeapEmulator, user_roll_source
+
+            emulator = LeapEmulator(user_roll_source(user))
+            await emulator.start()
+            stack.push_async_callback(emulator.close)
+            url = emulator.url
+        sensor = LeapWebSocketSensor(url, hand=settings.sensor.hand)
+    elif args.sensor == "serial":
+        from .sensing.serial_imu import SerialRollSensor
+
+        port = args.serial_port
+        if port is None:
+            from sim_devices.serial_imu import SerialImuEmulator
+
+            def roll() -> tuple[float, float] | None:
+                s = user.latest()
+                return None if s is None else (max(-180.0, min(180.0, s.roll_deg)), s.confidence)
+
+            imu = SerialImuEmulator(roll)
+            await imu.start()
+            stack.push_async_callback(imu.close)
+            port = imu.url
+        sensor = SerialRollSensor(port, settings.sensor.serial_baudrate, hand=settings.sensor.hand)
+    elif args.sensor == "leapc":
+        from .sensing.leap import LeapCSensor
+
+        sensor = LeapCSensor(hand=settings.sensor.hand)
+    else:
+        raise UsageError(f"--sensor {args.sensor}: unknown")
+    await sensor.start()
+    stack.push_async_callback(sensor.close)
+    return sensor
 
 async def _start_emulator(settings: Settings, args: argparse.Namespace, spec, stack: AsyncExitStack) -> None:  # type: ignore[no-untyped-def]
     from sim_devices.can_hand import FirmwareEmulator

@@ -1,0 +1,191 @@
+"""SerialRollSensor: a wrist IMU streaming its roll over a serial port (pyserial; any URL it opens:
+``/dev/ttyACM0``, ``socket://host:port``, ``loop://``).
+
+Line protocol (ASCII, one sample per line, NMEA-style)::
+
+    $GDR,<seq>,<roll_deg>,<confidence>*<CS>\r\n
+    $GDR,1742,-88.25,0.97*5B
+
+* ``seq``: 0-65535, +1 per sample (wraps): gaps are counted as lost samples;
+* ``roll_deg``: -180.00..180.00, the Leap convention (right thumbs up -90);
+* ``confidence``: 0.00..1.00;
+* ``CS``: two hex digits, XOR of every byte between ``$`` and ``*``.
+A line longer than 80 bytes, without ``$``, with a bad checksum or bad fields is discarded and counted; the
+reader resynchronises on the next ``$``. A line with no hand in view is ``$GDR,<seq>,,*CS`` (empty fields).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from collections import Counter
+from collections.abc import Callable
+
+from .base import GestureSensor, Hand, HandSample, SensorError
+
+MAX_LINE = 80
+
+
+def checksum(body: bytes) -> int:
+    cs = 0
+    for b in body:
+        cs ^= b
+    return cs
+
+
+def format_line(seq: int, roll_deg: float | None, confidence: float | None) -> bytes:
+    fields = f"GDR,{seq & 0xFFFF}," + ("," if roll_deg is None else f"{roll_deg:.2f},{confidence:.2f}")
+    body = fields.encode()
+    return b"$" + body + f"*{checksum(body):02X}\r\n".encode()
+
+
+class LineError(ValueError):
+    pass
+
+
+def parse_line(line: bytes) -> tuple[int, float | None, float | None]:
+    """(seq, roll, confidence) from one line without its line end; raises LineError."""
+    if not line.startswith(b"$") or b"*" not in line:
+        raise LineError("framing")
+    body, _, cs = line[1:].rpartition(b"*")
+    try:
+        if int(cs, 16) != checksum(body) or len(cs) != 2:
+            raise LineError("checksum")
+    except ValueError:
+        raise LineError("checksum") from None
+    parts = body.split(b",")
+    if len(parts) != 4 or parts[0] != b"GDR":
+        raise LineError("fields")
+    try:
+        seq = int(parts[1])
+        if not 0 <= seq <= 0xFFFF:
+            raise LineError("fields")
+        if parts[2] == b"" and parts[3] == b"":
+            return seq, None, None
+        roll, conf = float(parts[2]), float(parts[3])
+    except ValueError:
+        raise LineError("fields") from None
+    if not (-180.0 <= roll <= 180.0 and 0.0 <= conf <= 1.0):
+        raise LineError("range")
+    return seq, roll, conf
+
+
+class LineReader:
+    """Bytes in, complete lines out; garbage and over-long lines are dropped up to the next ``$``."""
+
+    def __init__(self, stats: Counter[str]) -> None:
+        self.buf = bytearray()
+        self.stats = stats
+
+    def feed(self, data: bytes) -> list[bytes]:
+        self.buf += data
+        lines = []
+        while True:
+            start = self.buf.find(b"$")
+            if start < 0:
+                if self.buf:
+                    self.stats["garbage_bytes"] += len(self.buf)
+                self.buf.clear()
+                return lines
+            if start:
+                self.stats["garbage_bytes"] += start
+                del self.buf[:start]
+            end = self.buf.find(b"\n")
+            nxt = self.buf.find(b"$", 1)
+            if 0 <= nxt < (end if end >= 0 else len(self.buf)):  # a new line began: the partial one is lost
+                self.stats["partial_lines"] += 1
+                del self.buf[:nxt]
+                continue
+            if end < 0:
+                if len(self.buf) > MAX_LINE:
+                    self.stats["long_lines"] += 1
+                    self.buf.clear()
+                return lines
+            line = bytes(self.buf[:end]).rstrip(b"\r")
+            del self.buf[: end + 1]
+            if len(line) > MAX_LINE:
+                self.stats["long_lines"] += 1
+                continue
+            lines.append(line)
+
+
+class SerialRollSensor(GestureSensor):
+    """Reads in a thread (pyserial is blocking); the newest sample is handed over by assignment."""
+
+    def __init__(self, port: str, baudrate: int = 115200, hand: Hand = "right",
+                 clock: Callable[[], float] = time.monotonic, reconnect_s: float = 0.5) -> None:
+        self.port, self.baudrate, self.hand, self.clock = port, baudrate, hand, clock
+        self.reconnect_s = reconnect_s
+        self.stats: Counter[str] = Counter()
+        self._sample: HandSample | None = None
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._last_seq: int | None = None
+
+    def latest(self) -> HandSample | None:
+        return self._sample
+
+    async def start(self) -> None:
+        import serial  # noqa: F401  (fail here, clearly, if pyserial is missing)
+
+        if self._thread is None:
+            self._stop.clear()
+            self._thread = threading.Thread(target=self._run, name=f"serial-roll {self.port}", daemon=True)
+            self._thread.start()
+
+    async def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=2.0)
+            self._thread = None
+
+    def _run(self) -> None:
+        import serial
+
+        while not self._stop.is_set():
+            try:
+                port = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
+            except (serial.SerialException, OSError, ValueError):
+                self.stats["open_failures"] += 1
+                self._sample = None
+                self._stop.wait(self.reconnect_s)
+                continue
+            self.stats["opens"] += 1
+            reader = LineReader(self.stats)
+            try:
+                while not self._stop.is_set():
+                    data = port.read(256)
+                    for line in reader.feed(data):
+                        self._on_line(line)
+            except (serial.SerialException, OSError):
+                self.stats["link_errors"] += 1
+            finally:
+                with contextlib.suppress(Exception):
+                    port.close()
+            self._sample = None  # link down: UNKNOWN
+            self._stop.wait(self.reconnect_s)
+
+    def _on_line(self, line: bytes) -> None:
+        try:
+            seq, roll, conf = parse_line(line)
+        except LineError as e:
+            self.stats[f"bad_{e.args[0]}"] += 1
+            return
+        self.stats["samples"] += 1
+        if self._last_seq is not None:
+            gap = (seq - self._last_seq - 1) & 0xFFFF
+            if gap and gap < 0x8000:
+                self.stats["lost_samples"] += gap
+        self._last_seq = seq
+        self._sample = None if roll is None else HandSample(roll, self.hand, float(conf or 0.0), self.clock())
+
+
+def open_check(port: str) -> None:
+    """Raise SensorError with one line if ``port`` cannot be opened (for the CLI)."""
+    import serial
+
+    try:
+        serial.serial_for_url(port, timeout=0.05).close()
+    except (serial.SerialException, OSError, ValueError) as e:
+        raise SensorError(f"cannot open serial port {port}: {e}") from None
