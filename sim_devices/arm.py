@@ -39,6 +39,7 @@ OBJECT_HEIGHT = 0.060
 OBJECT_MASS = 0.05  # kg
 WRIST_Z = 0.095  # wrist height above the table top when lowered
 LIFT_M = 0.05
+CARRIAGE_GAIN = 0.3  # position gain: the default (0.1) creeps into the target instead of arriving
 
 
 def _urdf(max_half_opening: float, travel: float) -> str:
@@ -200,7 +201,8 @@ class SimArm:
     def select_grip(self, grip: int) -> None:
         """Open the fingers to the grip's preset width (at the station)."""
         self.grip = grip
-        self._set_fingers(self.spec.grip_widths_mm[grip] / 2000, force=40)
+        half = self.spec.grip_widths_mm[grip] / 2000
+        self._set_fingers(half, force=40)
         self._settle(self.substeps)
 
     def move_to(self, position: int) -> None:
@@ -208,12 +210,8 @@ class SimArm:
         position = max(0, min(self.spec.positions, position))
         target = self.travel_m * position / self.spec.positions
         self.sim.setJointMotorControl2(self.arm, self.j_carriage, p.POSITION_CONTROL, targetPosition=target,
-                                       force=200, maxVelocity=1.5)
-        self._settle(self.substeps)
-        for _ in range(3):  # a blocked carriage stops here rather than looping forever
-            if abs(self.carriage_x() - target) < 0.002:
-                break
-            self._settle(self.substeps // 2)
+                                       force=200, maxVelocity=1.5, positionGain=CARRIAGE_GAIN, velocityGain=1.0)
+        self._settle(self.substeps)  # one tick of physical time: the physics keeps pace with the loop
         self.position = position
 
     def grasp(self) -> GraspReport:

@@ -286,7 +286,8 @@ class Device(ABC):
     async def _bounded(self, awaitable, what: str, timeout_s: float | None = None):  # type: ignore[no-untyped-def]
         limit = self.command_timeout_s if timeout_s is None else timeout_s
         try:
-            return await asyncio.wait_for(awaitable, limit)
+            async with asyncio.timeout(limit):  # no extra task per call, unlike wait_for in 3.11
+                return await awaitable
         except TimeoutError:
             raise CommandTimeout(f"{what}: no completion within {limit:.3f} s") from None
 

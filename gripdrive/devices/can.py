@@ -320,6 +320,7 @@ class CanHand(Device):
         self._acked_seq = None
         self._button_count = None
         self._boot_count = None  # adopt the new boot count from the next heartbeat
+        self.decoder.forget()  # its alive counters restarted at 0
         self._seq = 0
         if self.lifecycle is Lifecycle.ACTIVE:
             self.lifecycle = Lifecycle.INACTIVE
