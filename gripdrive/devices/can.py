@@ -120,8 +120,11 @@ class CanHand(Device):
             await asyncio.wait_for(self._link_ok.wait(), self.connect_timeout_s / 2)
         except TimeoutError:
             raise DeviceLost(f"no heartbeat from node {self.node} on {self.channel}") from None
-        self._version_wanted = True
-        await self._send_command(Opcode.REQUEST_VERSION)
+        self._version_wanted = True  # until the ACK: the hand sends the VERSION frame before it
+        try:
+            await self._send_command(Opcode.REQUEST_VERSION)
+        finally:
+            self._version_wanted = False
         try:
             await asyncio.wait_for(self._version_seen.wait(), self.ack_timeout_s * (1 + self.retries))
         except TimeoutError:
@@ -301,9 +304,9 @@ class CanHand(Device):
         self._link_ok.set()
 
     def _on_version(self, frame: Frame) -> None:
-        unsolicited = self._version is not None and not self._version_wanted
+        unsolicited = self._version is not None and not self._version_wanted \
+            and self.lifecycle is not Lifecycle.UNCONFIGURED
         self._version = frame
-        self._version_wanted = False
         self._version_seen.set()
         if unsolicited:  # sent at the end of boot: the hand restarted
             self._on_device_reset("unsolicited version frame")
