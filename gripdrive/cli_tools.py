@@ -24,4 +24,10 @@ def _sensor_check(sub: Any) -> None:
     add_parser(sub)
 
 
-PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor, _sensor_check]
+def _experiment(sub: Any) -> None:
+    from .experiments.cli import add_parser
+
+    add_parser(sub)
+
+
+PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor, _sensor_check, _experiment]

@@ -1,0 +1,1 @@
+"""The seed's experiment and its extensions, with simulated users: protocol, study, drift, figures."""

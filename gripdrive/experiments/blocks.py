@@ -1,0 +1,136 @@
+"""One experimental block: one agent, one simulated user, a fixed object sequence — run through the real
+control loop (virtual clock) against the simulated hand. Blocks are independent and seeded, so they can
+run in any order, in any process (local pool or Ray), and give the same rows."""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..clock import VirtualClock
+from ..control import ControlLoop
+from ..learner import SarsaAgent
+from ..sensing.base import RollClassifier
+from ..task import Task, TaskSpec
+
+OUTCOME_FIELDS = ("study", "variant", "user", "run", "agent", "order", "episode", "object", "object_size_mm",
+                  "preferred_grip", "final_grip", "correct", "steps", "presses", "reward", "outcome")
+
+
+@dataclass(frozen=True)
+class Block:
+    agent: str  # feature set: baseline | siv | nosiv
+    objects: tuple[int, ...]  # object class per episode
+    preference: tuple[int, ...]
+    seed: int
+    study: str = "paper"
+    variant: str = "seed"
+    user: int = 0
+    run: int = 0
+    order: int = 0  # position in the (blind, shuffled) running order
+    spec: TaskSpec = field(default_factory=TaskSpec)
+    learner: tuple[tuple[str, Any], ...] = ()  # AgentConfig overrides, e.g. (("q_learning", True),)
+    user_profile: tuple[tuple[str, Any], ...] = ()  # UserProfile overrides
+    arm: str = "pybullet"
+
+
+class ListedObjects:
+    """The block's object sequence; places each object on the simulated hand and tells the user."""
+
+    def __init__(self, objects: tuple[int, ...], place, user) -> None:  # type: ignore[no-untyped-def]
+        self.objects, self.place, self.user = objects, place, user
+
+    def begin(self, episode: int) -> int:
+        obj = self.objects[episode % len(self.objects)]
+        self.place(obj)
+        self.user.begin_episode(episode, obj)
+        return obj
+
+    def preferred_grip(self, object_class: int) -> int | None:
+        return self.user.preference[object_class]
+
+
+def run_block(block: Block) -> list[dict[str, Any]]:
+    return asyncio.run(_run(block))
+
+
+async def _run(block: Block) -> list[dict[str, Any]]:
+    from sim_devices.user import SimulatedUser, UserProfile
+    from sim_devices.world import UserWatches
+
+    from ..devices.sim import SimArmDevice
+    from ..learner import AgentConfig
+
+    spec = block.spec
+    clock = VirtualClock()
+    user = SimulatedUser(spec, UserProfile(**dict(block.user_profile)), preference=block.preference,
+                         seed=block.seed + 1, clock=clock.now)
+    device = SimArmDevice(spec, seed=block.seed, backend=block.arm)
+    agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, features=block.agent, seed=block.seed + 2,
+                                   **dict(block.learner)))
+    loop = ControlLoop(device, agent, Task(spec), user, user, RollClassifier(), clock,
+                       ListedObjects(block.objects, device.place_object, user), observers=[UserWatches(user)])
+    try:
+        records = await loop.run(len(block.objects))
+    finally:
+        await device.close()
+    rows = []
+    for r in records:
+        rows.append({"study": block.study, "variant": block.variant, "user": block.user, "run": block.run,
+                     "agent": block.agent, "order": block.order, "episode": r.episode + 1, "object": r.object_class,
+                     "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
+                     "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
+                     "reward": r.reward, "outcome": r.outcome})
+    return rows
+
+
+def run_blocks(blocks: list[Block], executor: str = "local", workers: int | None = None,
+               progress=None) -> list[dict[str, Any]]:  # type: ignore[no-untyped-def]
+    """All blocks' rows, sorted (so the output does not depend on the executor or on timing)."""
+    rows: list[dict[str, Any]] = []
+    if executor == "ray":
+        results = _run_ray(blocks, progress)
+    elif executor == "serial" or len(blocks) == 1:
+        results = []
+        for i, b in enumerate(blocks):
+            results.append(run_block(b))
+            if progress:
+                progress(i + 1, len(blocks), b)
+    else:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        results = []
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = {pool.submit(run_block, b): b for b in blocks}
+            for i, fut in enumerate(as_completed(futures)):
+                results.append(fut.result())
+                if progress:
+                    progress(i + 1, len(blocks), futures[fut])
+    for r in results:
+        rows.extend(r)
+    rows.sort(key=lambda r: (r["study"], r["variant"], r["user"], r["run"], r["agent"], r["episode"]))
+    return rows
+
+
+def _run_ray(blocks: list[Block], progress) -> list[list[dict[str, Any]]]:  # type: ignore[no-untyped-def]
+    try:
+        import ray  # type: ignore[import-not-found]
+    except ImportError:
+        from ..cli import UsageError
+
+        raise UsageError("--executor ray needs Ray: pip install 'ray[default]'") from None
+    if not ray.is_initialized():
+        ray.init(ignore_reinit_error=True, log_to_driver=False)
+    remote = ray.remote(run_block)
+    pending = [remote.remote(b) for b in blocks]
+    out = ray.get(pending)
+    if progress:
+        progress(len(blocks), len(blocks), blocks[-1])
+    return out
+
+
+def block_dict(block: Block) -> dict[str, Any]:
+    d = asdict(block)
+    d["spec"] = asdict(block.spec)
+    return d

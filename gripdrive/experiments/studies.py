@@ -1,0 +1,216 @@
+"""The seed's protocol (``paper``), the many-users study (``study``) and preference drift (``drift``).
+
+paper: 3 agents x 3 runs x 15 episodes, 2 objects, 4 grips. Each run is a new simulated user with a random
+preference (grips) and a random object sequence (object sizes); every agent of a run meets the same user
+and sequence (a paired design); the running order of the 9 agent x run blocks is shuffled (agent order
+randomised, and the user never knows which agent it faces: blind by construction).
+"""
+
+from __future__ import annotations
+
+import random
+from collections.abc import Callable
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from ..task import TaskSpec
+from . import output
+from .blocks import Block, run_blocks
+from .stats import bootstrap_ci, group, mean, ratio_ci, total
+
+AGENTS = ("baseline", "siv", "nosiv")
+
+
+def _preference(spec: TaskSpec, rng: random.Random) -> tuple[int, ...]:
+    from sim_devices.user import random_preference
+
+    return random_preference(spec, rng)
+
+
+# ----- the seed's protocol ------------------------------------------------------------------------------------
+def paper_blocks(seed: int = 0, runs: int = 3, episodes: int = 15, arm: str = "pybullet",
+                 spec: TaskSpec | None = None) -> list[Block]:
+    spec = spec or TaskSpec()
+    rng = random.Random(seed)
+    blocks = []
+    for run in range(1, runs + 1):
+        pref = _preference(spec, rng)
+        objects = tuple(rng.randrange(spec.n_objects) for _ in range(episodes))
+        user_seed = rng.randrange(2**31)
+        for agent in AGENTS:
+            blocks.append(Block(agent, objects, pref, seed=user_seed, study="paper", run=run, spec=spec, arm=arm))
+    rng.shuffle(blocks)
+    return [replace(b, order=i + 1) for i, b in enumerate(blocks)]
+
+
+def paper_figures(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
+    runs = sorted({r["run"] for r in rows})
+    by = group(rows, "agent", "run")
+    steps = {a: [mean(by[(a, run)], "steps") for run in runs] for a in AGENTS}
+    pushes = {a: [mean(by[(a, run)], "presses") for run in runs] for a in AGENTS}
+    per_agent = group(rows, "agent")
+    labels = list(AGENTS)
+    figs = [
+        output.grouped_figure(out_dir / "fig_a_steps_per_run.png", "(a) average steps per run",
+                              [f"run {r}" for r in runs], steps, "steps / episode"),
+        output.grouped_figure(out_dir / "fig_b_pushes_per_run.png", "(b) average pushes per run",
+                              [f"run {r}" for r in runs], pushes, "pushes / episode"),
+        output.bar_figure(out_dir / "fig_c_total_steps.png", "(c) total steps per method", labels,
+                          [total(per_agent[(a,)], "steps") for a in labels], "steps"),
+        output.bar_figure(out_dir / "fig_d_total_reward.png", "(d) total reward per method", labels,
+                          [total(per_agent[(a,)], "reward") for a in labels], "reward"),
+        output.bar_figure(out_dir / "fig_e_total_pushes.png", "(e) total pushes per method", labels,
+                          [total(per_agent[(a,)], "presses") for a in labels], "pushes"),
+    ]
+    return figs
+
+
+def paper_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    per_agent = group(rows, "agent")
+    out: dict[str, Any] = {"episodes": len(rows)}
+    for a in AGENTS:
+        rs = per_agent.get((a,), [])
+        out[a] = {"total_steps": total(rs, "steps"), "total_presses": total(rs, "presses"),
+                  "total_reward": total(rs, "reward"), "grasped": sum(r["outcome"] == "grasped" for r in rs),
+                  "truncated": sum(r["outcome"] == "truncated" for r in rs)}
+    by_run = group(rows, "agent", "run")
+    out["steps_per_run"] = {a: [mean(by_run[(a, run)], "steps") for run in sorted({r["run"] for r in rows})]
+                            for a in AGENTS}
+    return out
+
+
+# ----- many simulated users -----------------------------------------------------------------------------------
+def random_profile(rng: random.Random) -> tuple[tuple[str, Any], ...]:
+    lo = rng.randint(0, 2)
+    plo = rng.randint(lo + 1, lo + 3)
+    return (("gesture_delay_ticks", (lo, lo + rng.randint(0, 2))), ("press_delay_ticks", (plo, plo + 2)),
+            ("gesture_error_rate", round(rng.uniform(0.0, 0.15), 3)),
+            ("dropout_rate", round(rng.uniform(0.0, 0.05), 3)), ("roll_noise_deg", round(rng.uniform(4, 15), 1)))
+
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "seed": {},
+    "qlearning": {"learner": (("q_learning", True),)},
+    "softmax": {"learner": (("policy", "softmax"), ("temperature", 0.05))},
+    "6x3": {"spec": TaskSpec(grip_widths_mm=(30.0, 45.0, 60.0, 75.0, 90.0, 105.0), grip_stroke_mm=35.0,
+                             object_sizes_mm=(40.0, 65.0, 95.0))},
+}
+
+
+def study_blocks(users: int, seed: int = 0, episodes: int = 15, arm: str = "kinematic",
+                 variants: tuple[str, ...] = ("seed", "qlearning", "softmax", "6x3")) -> list[Block]:
+    rng = random.Random(seed)
+    blocks = []
+    for u in range(users):
+        profile = random_profile(rng)
+        user_seed = rng.randrange(2**31)
+        for v in variants:
+            spec = VARIANTS[v].get("spec", TaskSpec())
+            vrng = random.Random(f"{user_seed}-{v}")  # str seeds hash with SHA-512: stable across runs
+            pref = _preference(spec, vrng)
+            objects = tuple(vrng.randrange(spec.n_objects) for _ in range(episodes))
+            for agent in AGENTS:
+                blocks.append(Block(agent, objects, pref, seed=user_seed, study="study", variant=v, user=u,
+                                    spec=spec, learner=VARIANTS[v].get("learner", ()), user_profile=profile,
+                                    arm=arm))
+    return blocks
+
+
+def optimum_steps(spec: TaskSpec) -> int:
+    """Select the wanted grip, then K steps to the object."""
+    return 1 + spec.positions
+
+
+def study_summary(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for (variant,), vrows in sorted(group(rows, "variant").items()):
+        per_user = group(vrows, "user", "agent")
+        users = sorted({r["user"] for r in vrows})
+        pushes = {a: [total(per_user[(u, a)], "presses") for u in users] for a in AGENTS}
+        late = {a: [mean([r for r in per_user[(u, a)] if 11 <= r["episode"] <= 15], "steps") for u in users]
+                for a in AGENTS}
+        spec = VARIANTS[variant].get("spec", TaskSpec())
+        out[variant] = {
+            "users": len(users),
+            "pushes_per_user": {a: _ci(bootstrap_ci(pushes[a], seed=seed)) for a in AGENTS},
+            "pushes_siv_over_nosiv": _ci(ratio_ci(pushes["siv"], pushes["nosiv"], seed=seed)),
+            "pushes_siv_over_baseline": _ci(ratio_ci(pushes["siv"], pushes["baseline"], seed=seed)),
+            "steps_per_episode_11_15": {a: _ci(bootstrap_ci(late[a], seed=seed)) for a in AGENTS},
+            "optimum_steps": optimum_steps(spec),
+        }
+    return out
+
+
+def _ci(t: tuple[float, float, float]) -> dict[str, float]:
+    return {"mean": round(t[0], 4), "ci95": [round(t[1], 4), round(t[2], 4)]}
+
+
+def study_figures(summary: dict[str, Any], out_dir: Path) -> list[Path]:
+    figs = []
+    for variant, s in summary.items():
+        labels = list(AGENTS)
+        p = s["pushes_per_user"]
+        figs.append(output.bar_figure(out_dir / f"study_{variant}_pushes.png",
+                                      f"pushes per user over 15 episodes ({variant}, n={s['users']})", labels,
+                                      [p[a]["mean"] for a in labels], "pushes", [tuple(p[a]["ci95"]) for a in labels]))
+        st = s["steps_per_episode_11_15"]
+        figs.append(output.bar_figure(out_dir / f"study_{variant}_late_steps.png",
+                                      f"steps per episode, episodes 11-15 ({variant})", labels,
+                                      [st[a]["mean"] for a in labels], "steps", [tuple(st[a]["ci95"]) for a in labels],
+                                      reference=s["optimum_steps"]))
+    return figs
+
+
+# ----- preference drift ---------------------------------------------------------------------------------------
+def drift_blocks(users: int, seed: int = 0, before: int = 15, after: int = 15, arm: str = "kinematic"
+                 ) -> list[Block]:
+    """Per user: an agent that learned preference A for ``before`` episodes meets preference B (variant
+    "drift"), and a fresh agent that meets B from the start (variant "scratch")."""
+    from sim_devices.user import random_preference
+
+    spec = TaskSpec()
+    rng = random.Random(seed)
+    blocks = []
+    for u in range(users):
+        user_seed = rng.randrange(2**31)
+        a = random_preference(spec, rng)
+        b = a
+        while b == a and len(spec.feasible_grips(0)) > 1:
+            b = random_preference(spec, rng)
+        objects = tuple(rng.randrange(spec.n_objects) for _ in range(before + after))
+        change = (("change_at_episode", before), ("changed_preference", b))
+        for agent in AGENTS:
+            blocks.append(Block(agent, objects, a, seed=user_seed, study="drift", variant="drift", user=u,
+                                user_profile=change, arm=arm))
+            blocks.append(Block(agent, objects[before:], b, seed=user_seed, study="drift", variant="scratch",
+                                user=u, arm=arm))
+    return blocks
+
+
+def drift_summary(rows: list[dict[str, Any]], before: int = 15, seed: int = 0) -> dict[str, Any]:
+    by = group(rows, "variant", "user", "agent")
+    users = sorted({r["user"] for r in rows})
+    out: dict[str, Any] = {}
+    for a in AGENTS:
+        readapt = [total([r for r in by[("drift", u, a)] if r["episode"] > before], "presses") for u in users]
+        scratch = [total(by[("scratch", u, a)], "presses") for u in users]
+        out[a] = {"presses_after_change": _ci(bootstrap_ci(readapt, seed=seed)),
+                  "presses_from_scratch": _ci(bootstrap_ci(scratch, seed=seed)),
+                  "readapt_over_scratch": _ci(ratio_ci(readapt, scratch, seed=seed))}
+    return out
+
+
+def drift_figure(summary: dict[str, Any], out_dir: Path) -> Path:
+    return output.grouped_figure(out_dir / "drift_presses.png", "presses to (re)learn preference B",
+                                 list(AGENTS), {"after a change": [summary[a]["presses_after_change"]["mean"]
+                                                                  for a in AGENTS],
+                                                "from scratch": [summary[a]["presses_from_scratch"]["mean"]
+                                                                 for a in AGENTS]}, "presses over 15 episodes")
+
+
+Progress = Callable[[int, int, Block], None]
+
+
+def run(blocks: list[Block], executor: str, progress: Progress | None = None) -> list[dict[str, Any]]:
+    return run_blocks(blocks, executor=executor, progress=progress)
