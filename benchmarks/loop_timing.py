@@ -14,7 +14,7 @@ import multiprocessing as mp
 import statistics
 import time
 
-from gripdrive.clock import RealClock
+from gripdrive.clock import RealClock, raise_priority
 
 
 def burn(stop) -> None:  # type: ignore[no-untyped-def]
@@ -55,12 +55,14 @@ def main() -> None:
     ap.add_argument("--rate", type=float, default=10.0)
     ap.add_argument("--load", action="store_true", help="keep the other core busy")
     ap.add_argument("--spin-ms", type=float, default=2.0)
+    ap.add_argument("--fifo", type=int, default=None, help="SCHED_FIFO priority for the loop (needs root)")
     args = ap.parse_args()
     period = 1.0 / args.rate
     stop = mp.Event()
     procs = [mp.Process(target=burn, args=(stop,), daemon=True)] if args.load else []
     for p in procs:
         p.start()
+    scheduling = raise_priority(args.fifo)
     try:
         clock = RealClock(spin_s=args.spin_ms / 1e3)
         ours = asyncio.run(measure(clock.sleep_until, args.ticks, period))
@@ -70,7 +72,7 @@ def main() -> None:
         for p in procs:
             p.join(timeout=2)
     print(json.dumps({"benchmark": "loop_timing", "rate_hz": args.rate, "ticks": args.ticks,
-                      "other_core_loaded": args.load, "spin_ms": args.spin_ms,
+                      "other_core_loaded": args.load, "spin_ms": args.spin_ms, "scheduling": scheduling,
                       "gripdrive_clock": ours, "plain_asyncio_sleep": plain,
                       "goal": {"p99_ms": 1.0, "max_ms": 5.0, "start_within_ms": 1.0}}, indent=2))
 

@@ -50,3 +50,20 @@ class VirtualClock:
         if deadline > self._t:
             self._t = deadline
         await asyncio.sleep(0)  # still a scheduling point, like the real clock
+
+
+def raise_priority(fifo_priority: int | None) -> str:
+    """Ask the kernel for SCHED_FIFO at ``fifo_priority`` (1-99) for this process; returns what happened.
+
+    A wake-up that a busy core delays by milliseconds is what a real-time class removes; it needs root or
+    CAP_SYS_NICE (or an rtprio limit). Without them the loop keeps the normal class and says so.
+    """
+    import os
+
+    if fifo_priority is None:
+        return "normal scheduling"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(fifo_priority))
+    except (PermissionError, OSError, AttributeError) as e:
+        return f"SCHED_FIFO {fifo_priority} refused ({e}); normal scheduling"
+    return f"SCHED_FIFO {fifo_priority}"

@@ -111,6 +111,8 @@ class UserSettings(_Section):
 
 class LoopSettings(_Section):
     rate_hz: float = Field(10.0, gt=0, le=1000)
+    realtime_priority: int | None = Field(None, ge=1, le=99,
+                                          description="SCHED_FIFO priority for real-time runs (needs root)")
     command_timeout_s: PositiveFloat = 0.5
     log_ticks: bool = False
 

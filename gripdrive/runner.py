@@ -5,12 +5,13 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import logging
 import sys
 from contextlib import AsyncExitStack
 from typing import Any
 
 from .cli import EXIT_INTERRUPTED, RuntimeFailure, UsageError, dumps, install_signal_handlers, now_iso, settings_dict
-from .clock import Clock, RealClock, VirtualClock
+from .clock import Clock, RealClock, VirtualClock, raise_priority
 from .config import Settings
 from .control import ControlLoop, EpisodeRecord, EpisodeSource, FixedObjects, LoopObserver
 from .devices.base import Device, DeviceError
@@ -20,6 +21,7 @@ from .runlog import SCHEMA_VERSION, RunLog
 from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, RollClassifier
 from .task import Task
 
+log = logging.getLogger(__name__)
 
 class Progress:
     """A line per episode on stdout and, on a terminal, a progress bar on stderr."""
@@ -102,32 +104,34 @@ class Run:
     async def _main(self) -> int:
         args, settings = self.args, self.settings
         clock: Clock = VirtualClock() if args.fast else RealClock()
+        if not args.fast and settings.loop.realtime_priority is not None:
+            log.info("scheduling: %s", raise_priority(settings.loop.realtime_priority))
         agent = self.make_agent()
-        log = RunLog(args.log)
+        runlog = RunLog(args.log)
         progress = Progress(args.episodes, self.task, quiet=args.json)
         run_id = f"{settings.learner.features}-seed{args.seed}"
-        log.write({"type": "run", "schema": SCHEMA_VERSION, "run_id": run_id, "started": now_iso(),
+        runlog.write({"type": "run", "schema": SCHEMA_VERSION, "run_id": run_id, "started": now_iso(),
                    "agent": settings.learner.features, "seed": args.seed, "device": args.device,
                    "sensor": args.sensor, "settings": settings_dict(settings)})
         spec = self.task.spec
 
         def on_episode(r: EpisodeRecord) -> None:
-            log.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
+            runlog.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
                        "episode": r.episode, "object": r.object_class,
                        "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
                        "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
                        "reward": r.reward, "outcome": r.outcome})
-            log.flush()
+            runlog.flush()
             progress.episode(r)
 
         interrupted = False
         async with AsyncExitStack() as stack:
-            stack.callback(log.close)
+            stack.callback(runlog.close)
             device, sensor, feedback, source, observers = await self.build(stack, clock)
             loop = ControlLoop(device, agent, self.task, sensor, feedback,
                                RollClassifier.from_settings(settings.classifier), clock, source,
                                rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
-                               on_tick=log.write if settings.loop.log_ticks else None, observers=observers)
+                               on_tick=runlog.write if settings.loop.log_ticks else None, observers=observers)
             main_task = asyncio.current_task()
             assert main_task is not None
             install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task)
@@ -142,7 +146,7 @@ class Run:
             summary["ticks"] = loop.stats.summary()
             summary.update({"agent": settings.learner.features, "seed": args.seed, "device": args.device,
                             "interrupted": interrupted, "saved": str(args.save) if args.save else None})
-            log.write({"type": "summary", **summary})
+            runlog.write({"type": "summary", **summary})
         if args.json:
             print(dumps(summary))
         else:

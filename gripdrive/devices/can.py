@@ -120,6 +120,8 @@ class CanHand(Device):
             await asyncio.wait_for(self._link_ok.wait(), self.connect_timeout_s / 2)
         except TimeoutError:
             raise DeviceLost(f"no heartbeat from node {self.node} on {self.channel}") from None
+        while self._node_state is NodeState.BOOT:  # a hand in BOOT ignores commands: wait (bounded by connect)
+            await asyncio.sleep(0.01)
         self._version_wanted = True  # until the ACK: the hand sends the VERSION frame before it
         try:
             await self._send_command(Opcode.REQUEST_VERSION)
