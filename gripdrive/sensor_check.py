@@ -12,7 +12,7 @@ import time
 from contextlib import AsyncExitStack
 
 from .config import load_settings
-from .sensing.base import GestureSensor, RollClassifier
+from .sensing.base import RollClassifier
 
 
 def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
@@ -39,38 +39,11 @@ async def _main(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     classifier = RollClassifier.from_settings(settings.classifier)
     async with AsyncExitStack() as stack:
-        sensor: GestureSensor
+        from .wiring import open_sensor
+
         roll = sweep()
-        if args.sensor == "leap":
-            from .sensing.leap import LeapWebSocketSensor
-
-            url = args.leap_url
-            if url is None:
-                from sim_devices.leap_server import LeapEmulator
-
-                emu = LeapEmulator(lambda: (roll(), settings.sensor.hand, 0.9))
-                await emu.start()
-                stack.push_async_callback(emu.close)
-                url = emu.url
-            sensor = LeapWebSocketSensor(url, hand=settings.sensor.hand)
-        elif args.sensor == "serial":
-            from .sensing.serial_imu import SerialRollSensor
-
-            port = args.serial_port
-            if port is None:
-                from sim_devices.serial_imu import SerialImuEmulator
-
-                imu = SerialImuEmulator(lambda: (roll(), 0.9))
-                await imu.start()
-                stack.push_async_callback(imu.close)
-                port = imu.url
-            sensor = SerialRollSensor(port, settings.sensor.serial_baudrate, hand=settings.sensor.hand)
-        else:
-            from .sensing.leap import LeapCSensor
-
-            sensor = LeapCSensor(hand=settings.sensor.hand)
-        await sensor.start()
-        stack.push_async_callback(sensor.close)
+        sensor = await open_sensor(args.sensor, settings, stack, args.leap_url, args.serial_port,
+                                   feed=lambda: (roll(), 0.9))
         end = time.monotonic() + args.duration
         print(f"thresholds: up {classifier.up_min_deg:.0f}..{classifier.up_max_deg:.0f} deg, down "
               f"{classifier.down_min_deg:.0f}..{classifier.down_max_deg:.0f} deg, hysteresis "

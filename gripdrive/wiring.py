@@ -7,6 +7,7 @@ command, gestures (through whichever sensor is chosen) and presses.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from contextlib import AsyncExitStack
 
 from .cli import UsageError
@@ -14,7 +15,7 @@ from .clock import Clock
 from .config import Settings
 from .control import EpisodeSource, LoopObserver
 from .devices.base import Device
-from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor
+from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, wrap_deg
 from .task import Task
 
 Built = tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, list[LoopObserver]]
@@ -88,48 +89,65 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
 
 async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: AsyncExitStack  # type: ignore[no-untyped-def]
                   ) -> GestureSensor:
-    """The gesture source. With a simulated user and no device address given, the user's hand is served by
-    the matching emulator (Leap v6 WebSocket, serial IMU over TCP), so the real driver is what reads it."""
-    sensor: GestureSensor
     if args.sensor == "sim":
         return user
-    if args.sensor == "leap":
+    from sim_devices.world import user_feed
+
+    return await open_sensor(args.sensor, settings, stack, args.leap_url, args.serial_port, user_feed(user))
+
+
+RollFeed = Callable[[], "tuple[float, float] | None"]  # (roll_deg, confidence) of a pretend hand, or no hand
+
+
+async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap_url: str | None = None,
+                      serial_port: str | None = None, feed: RollFeed | None = None) -> GestureSensor:
+    """A started gesture sensor (closed with ``stack``). With no address but a ``feed``, the device's emulator
+    serves the feed — Leap v6 over a loopback WebSocket, the serial IMU over TCP — so the real client reads
+    it over its real transport."""
+    sensor: GestureSensor
+    hand = settings.sensor.hand
+    if kind == "leap":
         from .sensing.leap import LeapWebSocketSensor
 
-        url = args.leap_url
-        if url is None:
-            from sim_devices.leap_server import LeapEmulator, user_roll_source
+        url = leap_url
+        if url is None and feed is not None:
+            from sim_devices.leap_server import LeapEmulator
 
-            emulator = LeapEmulator(user_roll_source(user))
+            def leap_source() -> tuple[float, str, float] | None:
+                v = feed()
+                return None if v is None else (wrap_deg(v[0]), hand, v[1])
+
+            emulator = LeapEmulator(leap_source)
             await emulator.start()
             stack.push_async_callback(emulator.close)
             url = emulator.url
-        sensor = LeapWebSocketSensor(url, hand=settings.sensor.hand)
-    elif args.sensor == "serial":
+        sensor = LeapWebSocketSensor(url or settings.sensor.leap_url, hand=hand)
+    elif kind == "serial":
         from .sensing.serial_imu import SerialRollSensor
 
-        port = args.serial_port
-        if port is None:
+        port = serial_port
+        if port is None and feed is not None:
             from sim_devices.serial_imu import SerialImuEmulator
 
-            def roll() -> tuple[float, float] | None:
-                s = user.latest()
-                return None if s is None else (max(-180.0, min(180.0, s.roll_deg)), s.confidence)
+            def imu_source() -> tuple[float, float] | None:
+                v = feed()
+                return None if v is None else (wrap_deg(v[0]), v[1])
 
-            imu = SerialImuEmulator(roll)
+            imu = SerialImuEmulator(imu_source)
             await imu.start()
             stack.push_async_callback(imu.close)
             port = imu.url
-        sensor = SerialRollSensor(port, settings.sensor.serial_baudrate, hand=settings.sensor.hand)
-    elif args.sensor == "leapc":
+        sensor = SerialRollSensor(port or settings.sensor.serial_port, settings.sensor.serial_baudrate, hand=hand)
+    elif kind == "leapc":
         from .sensing.leap import LeapCSensor
 
-        sensor = LeapCSensor(hand=settings.sensor.hand)
+        sensor = LeapCSensor(hand=hand)
     else:
-        raise UsageError(f"--sensor {args.sensor}: unknown")
+        raise UsageError(f"--sensor {kind}: unknown")
     await sensor.start()
     stack.push_async_callback(sensor.close)
     return sensor
+
 
 async def _start_emulator(settings: Settings, args: argparse.Namespace, spec, stack: AsyncExitStack) -> None:  # type: ignore[no-untyped-def]
     from sim_devices.can_hand import FirmwareEmulator

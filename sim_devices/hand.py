@@ -67,13 +67,13 @@ class KinematicArm:
         return GraspReport(held, held, held, 0.05 if held else 0.0)
 
     def release(self) -> None:
-        pass
+        """Nothing is held between commands in this model: the grasp outcome is all there is."""
 
     def stop(self) -> None:
-        pass
+        """Every motion completes within its command here: there is nothing moving to stop."""
 
     def close(self) -> None:
-        pass
+        """No simulator to disconnect."""
 
 
 def make_arm(spec: TaskSpec, backend: str = "pybullet", seed: int = 0, gui: bool = False) -> ArmBackend:

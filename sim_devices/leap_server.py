@@ -122,15 +122,3 @@ class LeapEmulator:
             await ws.send(json.dumps(frame))
             self.frames_sent += 1
         await ws.close()
-
-
-def user_roll_source(user: Any, max_age_s: float = 0.25) -> RollSource:
-    """Feed the emulator from a GestureSensor-like user: its newest sample, or no hand when it is old."""
-
-    def source() -> tuple[float, str, float] | None:
-        s = user.latest()
-        if s is None or user.clock() - s.t > max_age_s:
-            return None
-        return (s.roll_deg, s.hand, s.confidence)
-
-    return source

@@ -39,3 +39,15 @@ class UserWatches:
 
     def after_command(self, state: DeviceState, tick: int) -> None:
         self.user.watch(state, tick)
+
+
+def user_feed(user: SimulatedUser, max_age_s: float = 0.25):  # type: ignore[no-untyped-def]
+    """The simulated user's hand for a sensor emulator: (roll_deg, confidence), or None (no hand / old)."""
+
+    def feed() -> tuple[float, float] | None:
+        s = user.latest()
+        if s is None or user.clock() - s.t > max_age_s:
+            return None
+        return (s.roll_deg, s.confidence)
+
+    return feed

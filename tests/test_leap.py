@@ -118,14 +118,14 @@ async def test_the_control_loop_learns_through_the_websocket(tmp_path):
     from gripdrive.devices.sim import SimArmDevice
     from gripdrive.learner import AgentConfig, SarsaAgent
     from gripdrive.task import Task, TaskSpec
-    from sim_devices.leap_server import user_roll_source
     from sim_devices.user import SimulatedUser, UserProfile
-    from sim_devices.world import SimEpisodes, UserWatches
+    from sim_devices.world import SimEpisodes, UserWatches, user_feed
 
     spec = TaskSpec(max_steps=60)
     clock = RealClock()
     user = SimulatedUser(spec, UserProfile(dropout_rate=0.0), preference=(1, 3), seed=4, clock=clock.now)
-    emu = LeapEmulator(user_roll_source(user))
+    feed = user_feed(user)
+    emu = LeapEmulator(lambda: None if (v := feed()) is None else (v[0], "right", v[1]))
     await emu.start()
     sensor = LeapWebSocketSensor(emu.url)
     await sensor.start()

@@ -6,7 +6,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gripdrive.protocol import (
-    LAYOUT,
     BadCrc,
     Decoder,
     Encoder,
@@ -21,21 +20,15 @@ from gripdrive.protocol import (
     pack,
 )
 from gripdrive.protocol.dbc import SHIPPED, dbc_text
-from gripdrive.protocol.schema import FROM_HOST, GRIP_NONE
+from gripdrive.protocol.fuzz import random_values
+from gripdrive.protocol.schema import FROM_HOST
 
 
 def role_for(kind):
     return "device" if kind in FROM_HOST else "host"
 
 
-def valid_values(kind, rng):
-    out = {}
-    for f in LAYOUT[kind]:
-        if f.limit == "grip":
-            out[f.name] = rng.choice([GRIP_NONE, rng.randrange(15)])
-        else:
-            out[f.name] = rng.randint(f.minimum, f.max_value)
-    return out
+valid_values = random_values
 
 
 def test_crc_check_value():

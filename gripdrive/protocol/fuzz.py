@@ -12,11 +12,12 @@ from .codec import Encoder
 from .schema import GRIP_NONE, LAYOUT, Kind
 
 
-def _values(kind: Kind, rng: random.Random) -> dict[str, int]:
+def random_values(kind: Kind, rng: random.Random) -> dict[str, int]:
+    """Values for every field of ``kind``, each within its declared range (grips up to 15, or none)."""
     out = {}
     for f in LAYOUT[kind]:
         if f.limit == "grip":
-            out[f.name] = rng.choice([GRIP_NONE, rng.randrange(16)])
+            out[f.name] = rng.choice([GRIP_NONE, rng.randrange(15)])
         else:
             out[f.name] = rng.randint(f.minimum, f.max_value)
     return out
@@ -32,7 +33,7 @@ def frames(seed: int, n: int, mutation_rate: float = 0.3) -> Iterator[tuple[int,
             yield rng.randrange(0x800), rng.randbytes(rng.randrange(10))
             continue
         kind = rng.choice(kinds)
-        can_id, data = encoders[rng.choice((1, 1, 1, 2))].encode(kind, **_values(kind, rng))
+        can_id, data = encoders[rng.choice((1, 1, 1, 2))].encode(kind, **random_values(kind, rng))
         if rng.random() < mutation_rate:
             m = rng.randrange(4)
             if m == 0:

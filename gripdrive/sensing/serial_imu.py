@@ -41,7 +41,7 @@ def format_line(seq: int, roll_deg: float | None, confidence: float | None) -> b
 
 
 class LineError(ValueError):
-    pass
+    """A line that breaks the protocol; ``args[0]`` is the counter key (framing, checksum, fields, range)."""
 
 
 def parse_line(line: bytes) -> tuple[int, float | None, float | None]:
