@@ -191,3 +191,16 @@ def test_importing_the_learner_loads_numpy_and_stdlib_only():
             "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_the_cached_q_of_the_last_action_matches_a_fresh_sum():
+    """λ = 0 keeps Q(last state, last action) up to date instead of recomputing it each step."""
+    agent = SarsaAgent(AgentConfig(n_actions=6, features="siv", epsilon=0.3, seed=9))
+    rng = random.Random(2)
+    obs = {"grip_width_mm": 0.0, "hand_state": 0}
+    agent.start(obs, [1, 1, 1, 1, 0, 0])
+    for _ in range(500):
+        obs = {"grip_width_mm": rng.choice([30.0, 50.0, 70.0, 90.0]), "hand_state": rng.choice([-1, 0, 1])}
+        agent.step(rng.choice([0.0, 0.0, -1.0]), obs, [1, 1, 1, 1, 1, 1])
+        fresh = float(agent.weights[agent.last_action, agent.last_features].sum())
+        assert agent.q_last == pytest.approx(fresh, abs=1e-12)

@@ -100,6 +100,10 @@ class SarsaAgent:
         self._read_obs = operator.itemgetter(*self.features.fields)
         # Raw observation values -> active feature indices; exact, because tile indices never move.
         self._x_cache: dict[Any, np.ndarray] = {}
+        self._x_sets: dict[int, tuple[np.ndarray, frozenset[int]]] = {}  # id(x) -> (x, its indices)
+        # Q(last_features, last_action) under the current weights, kept up to date when λ = 0 so the next
+        # update need not recompute it (None: recompute).
+        self.q_last: float | None = None
         self._mask_cache: dict[Any, list[int]] = {}
         # In-episode state: features and action of the last step, and true online's Q_old.
         self.last_features: np.ndarray | None = None
@@ -114,8 +118,10 @@ class SarsaAgent:
         if self.traces is not None:
             self.traces.fill(0.0)
         x = self.active_features(obs)
-        action = self._select(self._q_all(x), mask)
+        q_all = self._q_all(x)
+        action = self._select(q_all, mask)
         self.last_features, self.last_action, self.q_old = x, action, 0.0
+        self.q_last = q_all[action]
         return action
 
     def step(self, reward: float, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
@@ -131,10 +137,15 @@ class SarsaAgent:
             greedy_taken = q_next_all[action] == q_next
         else:
             q_next = q_next_all[action]
-        self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
+        change = self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
         if not greedy_taken and self.traces is not None:
             self.traces.fill(0.0)
-        self.last_features, self.last_action = x, action
+        q_last: float | None = q_next_all[action]
+        if change is None:
+            q_last = None
+        elif change and a_prev == action:  # the update moved some of Q(x, action)'s weights too
+            q_last += change * self._overlap(x_prev, x)
+        self.last_features, self.last_action, self.q_last = x, action, q_last
         self.steps += 1
         return action
 
@@ -155,7 +166,7 @@ class SarsaAgent:
         """Drop the current episode without learning from its end (the device was lost mid-episode)."""
         if self.traces is not None:
             self.traces.fill(0.0)
-        self.last_features, self.last_action, self.q_old = None, None, 0.0
+        self.last_features, self.last_action, self.q_old, self.q_last = None, None, 0.0, None
 
     # ----- queries --------------------------------------------------------------------------------------
     def active_features(self, obs: Mapping[str, float]) -> np.ndarray:
@@ -188,8 +199,10 @@ class SarsaAgent:
         return n + len(self.coder.iht) * (coords + 1) * 8
 
     def forget_feature_cache(self) -> None:
-        """Drop memoised feature indices (call after replacing the tile table)."""
+        """Drop memoised feature indices and the cached Q (call after replacing the table or weights)."""
         self._x_cache.clear()
+        self._x_sets.clear()
+        self.q_last = None
 
     # ----- internals ------------------------------------------------------------------------------------
     def _require_episode(self) -> tuple[np.ndarray, int]:
@@ -198,7 +211,7 @@ class SarsaAgent:
         return self.last_features, self.last_action
 
     def _finish(self) -> None:
-        self.last_features, self.last_action, self.q_old = None, None, 0.0
+        self.last_features, self.last_action, self.q_old, self.q_last = None, None, 0.0, None
         self.episodes += 1
 
     def _q_all(self, x: np.ndarray) -> list[float]:
@@ -219,16 +232,36 @@ class SarsaAgent:
             return policies.softmax(q, allowed, cfg.temperature, self.rng)
         return policies.epsilon_greedy(q, allowed, cfg.epsilon, self.rng)
 
-    def _update(self, x: np.ndarray, a: int, reward: float, discounted_next: float, q_next: float) -> None:
-        """One TD update of Q(x, a) toward ``reward + discounted_next``."""
+    def _overlap(self, x1: np.ndarray, x2: np.ndarray) -> int:
+        if x1 is x2:
+            return len(x1)
+        return len(self._index_set(x1) & self._index_set(x2))
+
+    def _index_set(self, x: np.ndarray) -> frozenset[int]:
+        entry = self._x_sets.get(id(x))
+        if entry is None or entry[0] is not x:  # the entry holds x, so its id cannot be reused meanwhile
+            if len(self._x_sets) >= 4096:
+                self._x_sets.clear()
+            entry = self._x_sets[id(x)] = (x, frozenset(x.tolist()))
+        return entry[1]
+
+    def _update(self, x: np.ndarray, a: int, reward: float, discounted_next: float, q_next: float
+                ) -> float | None:
+        """One TD update of Q(x, a) toward ``reward + discounted_next``. Returns the change applied to each
+        of x's weights of action a when that was all that changed (λ = 0, distinct indices), else None."""
         z, cfg = self.traces, self.config
         row = self.weights[a]
-        q = float(row.take(x).dot(self._ones))
+        exact = z is None and not self.coder.iht.overfull_count  # x's indices are distinct
+        q = self.q_last if exact and self.q_last is not None else float(row.take(x).dot(self._ones))
         delta = reward + discounted_next - q
         alpha = self.step_size
         if z is None:  # λ = 0: every trace kind is one-step Sarsa
-            np.add.at(row, x, alpha * delta)  # add.at: hashed tiles of a full table may repeat an index
-            return
+            change = alpha * delta
+            if exact:
+                row[x] += change
+                return change
+            np.add.at(row, x, change)  # hashed tiles of a full table may repeat an index: add each
+            return None
         gl = cfg.gamma * cfg.lam
         if cfg.trace == "true_online":
             z_dot_x = float(z[a].take(x).sum())
@@ -237,6 +270,7 @@ class SarsaAgent:
             self.weights += alpha * (delta + q - self.q_old) * z
             np.add.at(row, x, -alpha * (q - self.q_old))
             self.q_old = q_next
+            return None
         else:
             z *= gl
             if cfg.trace == "replacing":
@@ -244,3 +278,4 @@ class SarsaAgent:
             else:
                 np.add.at(z[a], x, 1.0)
             self.weights += alpha * delta * z
+        return None

@@ -66,6 +66,7 @@ def dumps_header(agent: SarsaAgent, arrays: dict[str, np.ndarray]) -> bytes:
         "steps": agent.steps,
         "last_action": agent.last_action,
         "q_old": agent.q_old,
+        "q_last": agent.q_last,  # cached Q of the last action: continuing bit for bit needs it
         "overfull_count": agent.coder.iht.overfull_count,
         "sha256": _digest(arrays),
     }
@@ -166,6 +167,7 @@ def _rebuild(p: Path, config: AgentConfig, header: dict[str, Any], arrays: dict[
         agent.episodes, agent.steps = int(header["episodes"]), int(header["steps"])
         agent.last_action = header["last_action"]
         agent.q_old = float(header["q_old"])
+        agent.q_last = header.get("q_last")
         if "last_features" in arrays:
             agent.last_features = arrays["last_features"].astype(np.intp)
     except (KeyError, ValueError, TypeError) as e:
