@@ -13,8 +13,9 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
 
-echo "== ruff"
+echo "== ruff, mypy"
 .venv/bin/ruff check gripdrive sim_devices tests benchmarks
+.venv/bin/mypy gripdrive sim_devices
 
 echo "== pytest (unit and integration)"
 set +e

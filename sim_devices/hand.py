@@ -51,7 +51,8 @@ class KinematicArm:
     def __init__(self, spec: TaskSpec) -> None:
         self.spec = spec
         self.physics_steps = 0
-        self.object_class, self.position, self.grip = 0, 0, None
+        self.object_class, self.position = 0, 0
+        self.grip: int | None = None
 
     def reset(self, object_class: int) -> None:
         self.object_class, self.position, self.grip = object_class, 0, None

@@ -27,8 +27,9 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
     pp.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet")
     ps = esub.add_parser("study", parents=[common], help="many simulated users, with 95%% bootstrap CIs")
     ps.add_argument("--users", type=int, default=100)
-    ps.add_argument("--variants", default="seed,qlearning,softmax,6x3",
-                    help="comma list of: seed, qlearning, softmax, 6x3 (6 grips x 3 objects)")
+    ps.add_argument("--variants", default="seed,qlearning,softmax,shaped,6x3",
+                    help="comma list of: seed, qlearning, softmax, shaped (completion reward 1, gamma 0.9), "
+                         "6x3 (6 grips x 3 objects)")
     ps.add_argument("--arm", choices=["pybullet", "kinematic"], default="kinematic")
     pd = esub.add_parser("drift", parents=[common], help="the user's preference changes at episode 15")
     pd.add_argument("--users", type=int, default=30)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -53,7 +53,7 @@ def bar_figure(path: Path, title: str, labels: Sequence[str], values: Sequence[f
     return path
 
 
-def grouped_figure(path: Path, title: str, groups: Sequence[str], series: dict[str, Sequence[float]],
+def grouped_figure(path: Path, title: str, groups: Sequence[str], series: Mapping[str, Sequence[float]],
                    ylabel: str) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=100)

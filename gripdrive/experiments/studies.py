@@ -93,13 +93,16 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "seed": {},
     "qlearning": {"learner": (("q_learning", True),)},
     "softmax": {"learner": (("policy", "softmax"), ("temperature", 0.05))},
+    # The seed's all-zero reward with γ = 1 gives no reason to finish: the same agents with a completion
+    # reward and discounting, to see how much of the wandering that explains.
+    "shaped": {"spec": TaskSpec(completion_reward=1.0), "learner": (("gamma", 0.9),)},
     "6x3": {"spec": TaskSpec(grip_widths_mm=(30.0, 45.0, 60.0, 75.0, 90.0, 105.0), grip_stroke_mm=35.0,
                              object_sizes_mm=(40.0, 65.0, 95.0))},
 }
 
 
 def study_blocks(users: int, seed: int = 0, episodes: int = 15, arm: str = "kinematic",
-                 variants: tuple[str, ...] = ("seed", "qlearning", "softmax", "6x3")) -> list[Block]:
+                 variants: tuple[str, ...] = ("seed", "qlearning", "softmax", "shaped", "6x3")) -> list[Block]:
     rng = random.Random(seed)
     blocks = []
     for u in range(users):
@@ -142,7 +145,7 @@ def study_summary(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
     return out
 
 
-def _ci(t: tuple[float, float, float]) -> dict[str, float]:
+def _ci(t: tuple[float, float, float]) -> dict[str, Any]:
     return {"mean": round(t[0], 4), "ci95": [round(t[1], 4), round(t[2], 4)]}
 
 

@@ -140,12 +140,11 @@ class SarsaAgent:
         change = self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
         if not greedy_taken and self.traces is not None:
             self.traces.fill(0.0)
-        q_last: float | None = q_next_all[action]
-        if change is None:
-            q_last = None
-        elif change and a_prev == action:  # the update moved some of Q(x, action)'s weights too
+        q_last = q_next_all[action]
+        if change and a_prev == action:  # the update moved some of Q(x, action)'s weights too
             q_last += change * self._overlap(x_prev, x)
-        self.last_features, self.last_action, self.q_last = x, action, q_last
+        self.last_features, self.last_action = x, action
+        self.q_last = None if change is None else q_last
         self.steps += 1
         return action
 

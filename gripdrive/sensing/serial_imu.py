@@ -80,7 +80,7 @@ class LineReader:
 
     def feed(self, data: bytes) -> list[bytes]:
         self.buf += data
-        lines = []
+        lines: list[bytes] = []
         while True:
             start = self.buf.find(b"$")
             if start < 0:
