@@ -1,0 +1,52 @@
+import argparse
+import asyncio
+import json
+import subprocess
+import sys
+import threading
+
+import can
+import pytest
+
+from gripdrive.devices.canbus import open_bus
+from gripdrive.monitor import TrafficDecoder, cmd_monitor
+from gripdrive.protocol import Encoder, Kind
+from sim_devices.can_hand import FirmwareEmulator
+
+
+@pytest.mark.parametrize("suffix", [".asc", ".blf", ".log"])
+async def test_monitor_decodes_live_traffic_and_records_it(tmp_path, suffix, capsys):
+    channel = f"mon{suffix[1:]}"
+    bus = open_bus("virtual", channel, node=1)
+    emu = FirmwareEmulator(bus, 1)
+    await emu.start()
+    record = tmp_path / f"traffic{suffix}"
+    args = argparse.Namespace(interface="virtual", channel=channel, bitrate=None, record=str(record),
+                              duration=0.6, count=None, quiet=False)
+    t = threading.Thread(target=cmd_monitor, args=(args,))
+    t.start()
+    while t.is_alive():
+        await asyncio.sleep(0.02)
+    await emu.stop()
+    bus.shutdown()
+    out = capsys.readouterr().out
+    assert "heartbeat" in out and "status" in out
+    frames = list(can.LogReader(str(record)))
+    assert len(frames) >= 5 and {f.arbitration_id for f in frames} >= {0x701, 0x201}
+
+
+def test_a_rejected_frame_is_shown_with_its_reason():
+    dec = TrafficDecoder()
+    can_id, data = Encoder(1).encode(Kind.STATUS, position=1)
+    bad = bytes(data[:7]) + bytes([data[7] ^ 0xFF])
+    line = dec.describe(can.Message(arbitration_id=can_id, data=bad, is_extended_id=False))
+    assert "REJECTED (crc)" in line and dec.rejects["crc"] == 1
+
+
+def test_run_over_the_can_path_with_the_emulated_hand_from_the_cli(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "--interface", "virtual",
+                          "--channel", "clitest", "--emulate", "--arm", "kinematic", "--fast", "--episodes", "2",
+                          "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    summary = json.loads(out.stdout)
+    assert summary["episodes"] == 2 and summary["device"] == "can" and summary["aborted"] == 0
