@@ -22,6 +22,7 @@ if [ "${GRIPDRIVE_FORCE_VM:-0}" != 1 ] && native_vcan; then
 fi
 
 echo "vcan: this kernel has no SocketCAN; running the HIL suite in a QEMU VM (Debian kernel)"
+export VCANVM_HOME=${VCANVM_HOME:-${XDG_CACHE_HOME:-${HOME:-/tmp}/.cache}/vcanvm}
 bash scripts/vcanvm/setup.sh
 export GRIPDRIVE_IN_VM=1 VCANVM_TIMEOUT=${VCANVM_TIMEOUT:-900}
 exec scripts/vcanvm/vm-run.sh "$PY" -m pytest "${PYTEST_ARGS[@]}"
