@@ -18,7 +18,9 @@ class EpisodeLike(Protocol):
 
 
 def blocks(n: int, k: int) -> list[range]:
-    """``n`` episodes in ``k`` nearly equal consecutive blocks (fewer if n < k)."""
+    """``n`` episodes in ``k`` nearly equal consecutive blocks (fewer if n < k; none if n == 0)."""
+    if n <= 0:
+        return []
     k = max(1, min(k, n))
     edges = [round(i * n / k) for i in range(k + 1)]
     return [range(edges[i], edges[i + 1]) for i in range(k)]

@@ -215,3 +215,27 @@ def test_corrupt_load_file_exits_2(tmp_path):
     bad.write_bytes(b"garbage")
     out = run_cli("run", "--fast", "--episodes", "1", "--load", str(bad))
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path):
+    import signal
+    import time
+
+    ckpt = tmp_path / "agent.npz"
+    proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "run", "--arm", "kinematic", "--episodes", "1000",
+                             "--save", str(ckpt), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(3.0)  # imports, then some real-time ticks at 10 Hz
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=30)
+    assert proc.returncode == 130, err
+    summary = json.loads(out)
+    assert summary["interrupted"] is True and summary["ticks"]["ticks"] > 0
+    assert load(ckpt).steps > 0, "the learner was saved at the stop"
+
+
+def test_a_summary_of_no_episodes_is_empty_not_an_error():
+    from gripdrive.metrics import summarize
+
+    s = summarize([])
+    assert s["episodes"] == 0 and s["blocks"] == [] and s["correct_rate"] is None

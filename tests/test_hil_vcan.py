@@ -87,6 +87,18 @@ async def test_an_episode_over_vcan_between_two_processes(emulator):
     assert h.decoder.rejects.total() == 0
 
 
+def test_gripdrive_run_over_vcan_from_the_command_line(emulator):
+    """The user's command: the learner in one process, the emulated hand in another, over the kernel bus."""
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "--interface", "socketcan",
+                          "--channel", CHANNEL, "--fast", "--episodes", "1", "--json"], cwd=ROOT,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    import json
+
+    summary = json.loads(out.stdout)
+    assert summary["device"] == "can" and summary["episodes"] == 1 and summary["aborted"] == 0
+
+
 async def test_heartbeat_loss_and_device_watchdog_over_vcan(emulator):
     async with hand() as h:
         await h.activate()
