@@ -155,6 +155,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except RuntimeFailure as e:
         print(f"gripdrive {args.command}: {e}", file=sys.stderr)
         return EXIT_RUNTIME
+    except KeyboardInterrupt:  # before the run's own handlers were installed (during start-up)
+        print(f"gripdrive {args.command}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader of our output went away (| head): not an error of ours
         sys.stderr.close()
         return 0

@@ -135,6 +135,9 @@ class Run:
             main_task = asyncio.current_task()
             assert main_task is not None
             install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task)
+            mode = "on a virtual clock" if args.fast else f"in real time at {settings.loop.rate_hz:g} Hz"
+            print(f"gripdrive run: {settings.learner.features} agent, {args.device} device, {args.sensor} sensor, "
+                  f"{mode}; Ctrl-C stops", file=sys.stderr, flush=True)
             try:
                 records = await loop.run(args.episodes)
             except asyncio.CancelledError:

@@ -225,7 +225,10 @@ def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "run", "--arm", "kinematic", "--episodes", "1000",
                              "--save", str(ckpt), "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
-    time.sleep(3.0)  # imports, then some real-time ticks at 10 Hz
+    for _ in range(50):  # until the run is live and its signal handlers installed
+        if "Ctrl-C stops" in proc.stderr.readline():
+            break
+    time.sleep(1.0)  # some real-time ticks at 10 Hz
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
