@@ -268,22 +268,23 @@ class CanHand(Device):
         if fut is None or fut.done():
             return
         if frame["result"] == Result.OK and self._view is not None:
-            # The ACK is sent after the command took effect: its position is newer than any STATUS so far.
-            self._view.update(position=frame["position"], grip=frame["grip"], grasp=frame["grasp"])
+            # The ACK is sent after the command took effect: it is newer than any STATUS so far.
+            self._view.update(position=frame["position"], grip=frame["grip"], grasp=frame["grasp"],
+                              last_seq=frame["seq"])
+            if frame["opcode"] == Opcode.CLEAR_FAULT:
+                self._view["faults"] = 0
             self._acked_seq = frame["seq"]
             self._publish()
         fut.set_result(frame)
 
     def _on_status(self, frame: Frame) -> None:
-        self._node_state = NodeState(frame["state"])
         if self._seq == 0 and frame["last_seq"]:
             self._seq = frame["last_seq"]  # a new host continues the hand's numbering: no false duplicates
         acked = self._acked_seq
-        stale = acked is not None and 0 < ((acked - frame["last_seq"]) & 0xFF) < 128
-        if self._view is None or not stale:
-            self._view = dict(frame.values)
-        else:  # sent before our last command was applied: only its faults and state are news
-            self._view.update(faults=frame["faults"], state=frame["state"])
+        if acked is not None and 0 < ((acked - frame["last_seq"]) & 0xFF) < 128:
+            return  # sent before our last command took effect: everything in it is older than that ACK
+        self._node_state = NodeState(frame["state"])
+        self._view = dict(frame.values)
         self._publish()
 
     @property
