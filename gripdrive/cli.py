@@ -66,6 +66,8 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                    help="gesture source: the simulated user (default), Leap WebSocket, LeapC, serial IMU")
     p.add_argument("--leap-url", help="Leap WebSocket URL (default ws://127.0.0.1:6437/v6.json)")
     p.add_argument("--serial-port", help="serial IMU port (e.g. /dev/ttyACM0, socket://127.0.0.1:7000)")
+    p.add_argument("--user", choices=["sim", "real"], default="sim",
+                   help="sim: a simulated user (default); real: a person, with a real --sensor and the space bar")
     p.add_argument("--keyboard", action="store_true",
                    help="space bar in this terminal is an explicit press (on by default with a real sensor)")
     p.add_argument("--interface", help="python-can interface for --device can (socketcan, slcan, pcan, virtual)")
@@ -105,8 +107,8 @@ def run_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
 
 def cmd_run(args: argparse.Namespace) -> int:
     settings = load_settings(args.config, run_overrides(args))
-    if args.fast and args.sensor != "sim":
-        raise UsageError("--fast needs the simulated user (--sensor sim): a real sensor runs in real time")
+    if args.fast and (args.sensor != "sim" or args.user == "real"):
+        raise UsageError("--fast needs the simulated user and sensor: a person and a real sensor run in real time")
     if args.emulate and args.device != "can":
         raise UsageError("--emulate needs --device can")
     if args.load is not None and not args.load.exists():

@@ -13,12 +13,12 @@ from typing import Any
 from .cli import EXIT_INTERRUPTED, RuntimeFailure, UsageError, dumps, install_signal_handlers, now_iso, settings_dict
 from .clock import Clock, RealClock, VirtualClock, raise_priority
 from .config import Settings
-from .control import ControlLoop, EpisodeRecord, EpisodeSource, FixedObjects, LoopObserver
+from .control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
 from .devices.base import Device, DeviceError
 from .learner import LearnerFileError, SarsaAgent, load
 from .metrics import summarize
 from .runlog import SCHEMA_VERSION, RunLog
-from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, RollClassifier
+from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
 from .task import Task
 
 log = logging.getLogger(__name__)
@@ -159,8 +159,4 @@ class Run:
         return EXIT_INTERRUPTED if interrupted else 0
 
 
-def combined(*sources: ExplicitFeedback | None) -> ExplicitFeedback:
-    return CombinedFeedback(*[s for s in sources if s is not None])
-
-
-__all__ = ["FixedObjects", "Run", "combined", "summary_table"]
+__all__ = ["Run", "summary_table"]

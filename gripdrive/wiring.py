@@ -1,7 +1,8 @@
 """Which device, gesture sensor and press sources a ``gripdrive run`` uses, built from settings and flags.
 
-With ``--device sim`` the hand and the user are both simulated; the user watches the hand after every
-command, gestures (through whichever sensor is chosen) and presses.
+``--user sim`` (default): a simulated user watches the hand after every command, gestures (through whichever
+sensor is chosen) and presses. ``--user real``: a person — gestures from a real sensor, presses on the space
+bar and (on a CAN hand) the hand's button; the seed's own set-up with ``--device sim``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from contextlib import AsyncExitStack
 from .cli import UsageError
 from .clock import Clock
 from .config import Settings
-from .control import EpisodeSource, LoopObserver
+from .control import EpisodeSource, FixedObjects, LoopObserver
 from .devices.base import Device
 from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, wrap_deg
 from .task import Task
@@ -23,6 +24,8 @@ Built = tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, lis
 
 async def build(settings: Settings, args: argparse.Namespace, task: Task, clock: Clock,
                 stack: AsyncExitStack) -> Built:
+    if args.user == "real":
+        return await _build_for_a_person(settings, args, task, stack)
     from sim_devices.user import SimulatedUser, UserProfile
     from sim_devices.world import SimEpisodes, UserWatches
 
@@ -45,13 +48,48 @@ async def build(settings: Settings, args: argparse.Namespace, task: Task, clock:
         observers.append(PressesToButton(user, device))
         presses = [device.button]
     if args.keyboard:
-        from .sensing.keyboard import SpaceBar
-
-        bar = SpaceBar()
-        await bar.start()
-        stack.push_async_callback(bar.close)
-        presses.append(bar)
+        presses.append(await _space_bar(stack))
     return device, sensor, CombinedFeedback(*presses), source, observers
+
+
+async def _build_for_a_person(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack
+                              ) -> Built:
+    if args.sensor == "sim":
+        raise UsageError("--user real needs a real gesture sensor: --sensor leap, leapc or serial")
+    if settings.learner.features == "baseline":
+        raise UsageError("the baseline agent needs the object's size, which only a simulation knows here; "
+                         "with a real user use --agent siv or nosiv")
+    device, place = await _device(settings, args, task, stack)
+    sensor = await open_sensor(args.sensor, settings, stack, args.leap_url, args.serial_port)
+    presses: list[ExplicitFeedback] = [await _space_bar(stack)]
+    if args.device == "can":
+        from .devices.can import CanHand
+
+        assert isinstance(device, CanHand)
+        presses.append(device.button)
+    return device, sensor, CombinedFeedback(*presses), PlacedObjects(task.spec.n_objects, args.seed, place), []
+
+
+class PlacedObjects(FixedObjects):
+    """A seeded object order, put on the (simulated or emulated) table; the person's preference is unknown."""
+
+    def __init__(self, n_objects: int, seed: int, place: Callable[[int], None]) -> None:
+        super().__init__(n_objects, seed)
+        self.place = place
+
+    def begin(self, episode: int) -> int:
+        obj = super().begin(episode)
+        self.place(obj)
+        return obj
+
+
+async def _space_bar(stack: AsyncExitStack) -> ExplicitFeedback:
+    from .sensing.keyboard import SpaceBar
+
+    bar = SpaceBar()
+    await bar.start()
+    stack.push_async_callback(bar.close)
+    return bar
 
 
 class PressesToButton:

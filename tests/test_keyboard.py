@@ -30,3 +30,37 @@ async def test_space_presses_and_the_terminal_is_restored_after_an_exception():
     finally:
         os.close(master)
         os.close(slave)
+
+
+def test_a_person_at_the_terminal_presses_the_space_bar_during_gripdrive_run(tmp_path):
+    """--user real: the space bar in the run's terminal reaches the learner as presses; the terminal is put
+    back when the run stops."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    master, slave = pty.openpty()
+    before = termios.tcgetattr(slave)
+    log = tmp_path / "run.jsonl"
+    proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "run", "--user", "real", "--sensor", "leap",
+                             "--leap-url", "ws://127.0.0.1:9/v6.json", "--arm", "kinematic", "--episodes", "5",
+                             "--log", str(log), "--log-ticks"], stdin=slave, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(50):
+            if "Ctrl-C stops" in proc.stderr.readline():
+                break
+        time.sleep(0.5)
+        os.write(master, b"   ")
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=30)
+        assert proc.returncode == 130
+        assert termios.tcgetattr(slave) == before, "the terminal is restored"
+    finally:
+        os.close(master)
+        os.close(slave)
+    ticks = [json.loads(line) for line in log.read_text().splitlines() if '"tick"' in line]
+    assert sum(t["presses"] for t in ticks) == 3
