@@ -259,8 +259,8 @@ class SimArm:
     def render_rgb(self, width: int = 640, height: int = 480) -> np.ndarray:
         """The scene as an RGB array (tiny renderer: headless, no GPU)."""
         sim = self.sim
-        view = sim.computeViewMatrix(cameraEyePosition=[self.travel_m + 0.35, -0.45, 0.35],
-                                     cameraTargetPosition=[self.travel_m * 0.6, 0, 0.03],
+        view = sim.computeViewMatrix(cameraEyePosition=[self.travel_m + 0.12, -0.42, 0.22],
+                                     cameraTargetPosition=[self.travel_m * 0.55, 0, 0.04],
                                      cameraUpVector=[0, 0, 1])
         proj = sim.computeProjectionMatrixFOV(fov=55, aspect=width / height, nearVal=0.01, farVal=5)
         _, _, rgba, _, _ = sim.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER)
