@@ -178,6 +178,14 @@ class FirmwareEmulator:
         except can.CanError as e:
             log.warning("tx %s failed: %s", what, e)
 
+    def _send_bus_off_error_frame(self) -> None:
+        """What a controller going bus-off shows the bus (where the interface lets user space send it)."""
+        try:
+            self.bus.send(can.Message(arbitration_id=0x040, is_error_frame=True, dlc=8, data=bytes(8),
+                                      is_extended_id=False))
+        except (can.CanError, OSError, ValueError) as e:
+            log.debug("no error frame on this interface: %s", e)
+
     def _send_status(self) -> None:
         h = self.hand
         self._send(Kind.STATUS, state=int(self.state), position=h.position,
@@ -321,7 +329,7 @@ class FirmwareEmulator:
         elif op is SimOp.REBOOT:
             self.reboot()
         elif op is SimOp.BUS_OFF:
-            self._transmit(0x040, bytes(8), "error")  # where the interface allows, an error frame first
+            self._send_bus_off_error_frame()
             self._silent_until = now + max(1, arg)
         elif op is SimOp.LINK_FAULTS:
             self.link = LinkFaults(rate=arg / 100, drop=bool(arg2 & 1), duplicate=bool(arg2 & 2),

@@ -153,3 +153,20 @@ async def test_device_reboot_mid_episode_recovers_without_restarting_the_process
         assert [r.outcome for r in records].count("aborted") == 1
         assert len(records) == 3 and emu.boot_count == 1
         assert hand.lifecycle in (Lifecycle.INACTIVE, Lifecycle.ACTIVE)
+
+
+async def test_bus_off_is_surfaced_as_faults_and_recovered():
+    async with hand_and_emulator() as (hand, emu):
+        await hand.connect()
+        await hand.activate()
+        await hand.select_grip(1)
+        hand.sim(SimOp.BUS_OFF, 1)  # an error frame, then one second of silence
+        await wait_for(lambda: hand.last_state.faults & Fault.BUS_OFF, 1.0)
+        await wait_for(lambda: hand.lost_at is not None, 1.0)
+        with pytest.raises(DeviceFault):
+            await hand.step(Direction.TOWARD_OBJECT)
+        await wait_for(lambda: not hand._lost, 3.0)  # the hand is back on the bus
+        assert emu.faults & Fault.WATCHDOG, "its watchdog stopped it while it could not hear the host"
+        await hand.clear_fault()
+        await hand.activate()
+        assert (await hand.step(Direction.TOWARD_OBJECT)).position == 1

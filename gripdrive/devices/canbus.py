@@ -33,7 +33,9 @@ def open_bus(interface: str, channel: str, bitrate: int | None = None, node: int
     """
     if node is not None and not 1 <= node <= MAX_NODE:
         raise ValueError(f"node id {node} outside 1..{MAX_NODE}")
-    kwargs: dict[str, Any] = {"interface": interface, "channel": channel, "can_filters": node_filters(node)}
+    # Kernel filters only: elsewhere python-can filters in Python (no saving) and would drop error frames.
+    filters = node_filters(node) if interface == "socketcan" else None
+    kwargs: dict[str, Any] = {"interface": interface, "channel": channel, "can_filters": filters}
     if bitrate and interface not in ("socketcan", "virtual", "udp_multicast"):
         kwargs["bitrate"] = bitrate
     if interface == "slcan":
