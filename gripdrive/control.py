@@ -5,7 +5,7 @@ presses since the last tick, gives the learner one step, and sends exactly one d
 overruns its slot is counted and the grid is kept: missed slots are skipped, never run as a burst.
 
 Shutdown (a stop request, SIGINT/SIGTERM in the CLI, or an error): motion is stopped, the device
-deactivated, and — on a requested stop — the learner saved atomically. On an error the checkpoint of the
+deactivated, and — at the end or on a requested stop — the learner saved atomically. On an error the checkpoint of the
 last finished episode is left as it is, so a crash never loses or tears it.
 
 A device error during a tick (timeout, lost link, fault) puts the loop in recovery: motion is stopped, the
@@ -18,6 +18,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import random
 import time
 from array import array
 from collections.abc import Callable, Sequence
@@ -47,8 +48,6 @@ class FixedObjects:
     """Object classes in a seeded random order; no knowledge of the user's preference (a real hand)."""
 
     def __init__(self, n_objects: int, seed: int = 0) -> None:
-        import random
-
         self.rng = random.Random(seed)
         self.n_objects = n_objects
 

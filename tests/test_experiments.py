@@ -78,3 +78,12 @@ def test_a_small_study_and_drift_run_from_the_cli(tmp_path):
                           "--out", str(tmp_path / "d"), "--quiet"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "readapt_over_scratch" in json.loads(out.stdout)["siv"]
+
+
+def test_ray_gives_the_same_rows_as_the_local_pool():
+    ray = pytest.importorskip("ray")  # a test extra: present wherever the test command installed it
+    blocks = studies.paper_blocks(seed=5, runs=1, episodes=2, arm="kinematic")
+    try:
+        assert run_blocks(blocks, executor="ray") == run_blocks(blocks, executor="local")
+    finally:
+        ray.shutdown()
