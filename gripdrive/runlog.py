@@ -2,7 +2,7 @@
 
 Schema (version 1), one JSON object per line, by ``type``:
 * ``run``: ``schema``, ``run_id``, ``started`` (ISO time), ``agent`` (feature set), ``seed``, ``device``,
-  ``sensor``, ``settings`` (every setting in force).
+  ``sensor``, ``user`` (sim | real), ``settings`` (every setting in force).
 * ``episode``: ``run_id``, ``agent``, ``episode`` (0-based), ``object`` (class index), ``object_size_mm``,
   ``preferred_grip`` (index, or null when unknown), ``final_grip``, ``correct`` (final grip is the
   preferred one; null if unknown or not grasped), ``steps`` (learner actions), ``presses``, ``reward``

@@ -111,16 +111,16 @@ class Run:
         progress = Progress(args.episodes, self.task, quiet=args.json)
         run_id = f"{settings.learner.features}-seed{args.seed}"
         runlog.write({"type": "run", "schema": SCHEMA_VERSION, "run_id": run_id, "started": now_iso(),
-                   "agent": settings.learner.features, "seed": args.seed, "device": args.device,
-                   "sensor": args.sensor, "settings": settings_dict(settings)})
+                      "agent": settings.learner.features, "seed": args.seed, "device": args.device,
+                      "sensor": args.sensor, "user": args.user, "settings": settings_dict(settings)})
         spec = self.task.spec
 
         def on_episode(r: EpisodeRecord) -> None:
             runlog.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
-                       "episode": r.episode, "object": r.object_class,
-                       "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
-                       "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
-                       "reward": r.reward, "outcome": r.outcome})
+                          "episode": r.episode, "object": r.object_class,
+                          "object_size_mm": spec.object_sizes_mm[r.object_class],
+                          "preferred_grip": r.preferred_grip, "final_grip": r.final_grip, "correct": r.correct,
+                          "steps": r.steps, "presses": r.presses, "reward": r.reward, "outcome": r.outcome})
             runlog.flush()
             progress.episode(r)
 
