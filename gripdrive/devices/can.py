@@ -342,6 +342,8 @@ class CanHand(Device):
     def _on_fault(self, frame: Frame) -> None:
         self.stats["fault_frames"] += 1
         log.warning("node %d fault code %d (faults 0x%02X)", self.node, frame["code"], frame["faults"])
+        if self._view is not None:  # kept until a STATUS or CLEAR_FAULT's ACK says otherwise
+            self._view["faults"] = self._view.get("faults", 0) | frame["faults"]
         self._publish(Fault(frame["faults"]))
 
     # ----- supervision ----------------------------------------------------------------------------------------
