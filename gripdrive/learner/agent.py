@@ -1,6 +1,8 @@
 """SARSA(λ) over tile-coded features, with an RL-Glue face: ``start``, ``step``, ``end``.
 
-Q(s, a) = sum of w[i, a] over the active features i of s (one tile per tiling, plus the bias row).
+Q(s, a) = sum of w[a, i] over the active features i of s (one tile per tiling, plus the bias row). The action
+is not hashed into the tiles as tiles3's ``ints=[a]`` would: each action has its own weight row over the same
+state tiles — the same function class, with one tile lookup per step instead of one per action.
 
 Step size: ``alpha`` is the step on Q(s, a) as a whole. Each update moves every active weight by
 ``alpha / n_active`` (n_active = numtilings + bias), so one update moves Q(s, a) by ``alpha`` times the
