@@ -22,7 +22,6 @@ The seed's rules, plus the cases it leaves open (decided here, documented in the
 from __future__ import annotations
 
 import enum
-from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 
@@ -216,6 +215,3 @@ class Task:
         truncated = not after.terminal and after.steps >= self.spec.max_steps
         return Transition(after, self.reward(state, after, 0), attempted, truncated)
 
-
-def mask_to_indices(mask: Sequence[bool]) -> list[int]:
-    return [i for i, ok in enumerate(mask) if ok]

@@ -10,19 +10,21 @@ from .user import SimulatedUser
 
 
 class SimEpisodes:
-    """Seeded object order; places the object on the simulated hand and tells the user.
-
-    ``place`` is the device's (or emulator's) way of putting an object on the table.
+    """Which object comes next — a seeded random order, or a given sequence — placed on the simulated hand
+    and told to the user. ``place`` is the device's (or emulator's) way of putting an object on the table.
     """
 
-    def __init__(self, place, user: SimulatedUser, n_objects: int, seed: int = 0) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, place, user: SimulatedUser, n_objects: int, seed: int = 0,  # type: ignore[no-untyped-def]
+                 objects: tuple[int, ...] | None = None) -> None:
         self.place = place
         self.user = user
         self.n_objects = n_objects
         self.rng = random.Random(seed)
+        self.objects = objects
 
     def begin(self, episode: int) -> int:
-        obj = self.rng.randrange(self.n_objects)
+        objects = self.objects
+        obj = objects[episode % len(objects)] if objects else self.rng.randrange(self.n_objects)
         self.place(obj)
         self.user.begin_episode(episode, obj)
         return obj

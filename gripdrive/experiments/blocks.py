@@ -5,7 +5,7 @@ run in any order, in any process (local pool or Ray), and give the same rows."""
 from __future__ import annotations
 
 import asyncio
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from typing import Any
 
 from ..clock import VirtualClock
@@ -35,29 +35,13 @@ class Block:
     arm: str = "pybullet"
 
 
-class ListedObjects:
-    """The block's object sequence; places each object on the simulated hand and tells the user."""
-
-    def __init__(self, objects: tuple[int, ...], place, user) -> None:  # type: ignore[no-untyped-def]
-        self.objects, self.place, self.user = objects, place, user
-
-    def begin(self, episode: int) -> int:
-        obj = self.objects[episode % len(self.objects)]
-        self.place(obj)
-        self.user.begin_episode(episode, obj)
-        return obj
-
-    def preferred_grip(self, object_class: int) -> int | None:
-        return self.user.preference[object_class]
-
-
 def run_block(block: Block) -> list[dict[str, Any]]:
     return asyncio.run(_run(block))
 
 
 async def _run(block: Block) -> list[dict[str, Any]]:
     from sim_devices.user import SimulatedUser, UserProfile
-    from sim_devices.world import UserWatches
+    from sim_devices.world import SimEpisodes, UserWatches
 
     from ..devices.sim import SimArmDevice
     from ..learner import AgentConfig
@@ -70,7 +54,8 @@ async def _run(block: Block) -> list[dict[str, Any]]:
     agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, features=block.agent, seed=block.seed + 2,
                                    **dict(block.learner)))
     loop = ControlLoop(device, agent, Task(spec), user, user, RollClassifier(), clock,
-                       ListedObjects(block.objects, device.place_object, user), observers=[UserWatches(user)])
+                       SimEpisodes(device.place_object, user, spec.n_objects, objects=block.objects),
+                       observers=[UserWatches(user)])
     try:
         records = await loop.run(len(block.objects))
     finally:
@@ -128,9 +113,3 @@ def _run_ray(blocks: list[Block], progress) -> list[list[dict[str, Any]]]:  # ty
     if progress:
         progress(len(blocks), len(blocks), blocks[-1])
     return out
-
-
-def block_dict(block: Block) -> dict[str, Any]:
-    d = asdict(block)
-    d["spec"] = asdict(block.spec)
-    return d

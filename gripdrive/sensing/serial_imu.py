@@ -22,7 +22,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
-from .base import GestureSensor, Hand, HandSample, SensorError
+from .base import GestureSensor, Hand, HandSample
 
 MAX_LINE = 80
 
@@ -180,12 +180,3 @@ class SerialRollSensor(GestureSensor):
         self._last_seq = seq
         self._sample = None if roll is None else HandSample(roll, self.hand, float(conf or 0.0), self.clock())
 
-
-def open_check(port: str) -> None:
-    """Raise SensorError with one line if ``port`` cannot be opened (for the CLI)."""
-    import serial
-
-    try:
-        serial.serial_for_url(port, timeout=0.05).close()
-    except (serial.SerialException, OSError, ValueError) as e:
-        raise SensorError(f"cannot open serial port {port}: {e}") from None
