@@ -12,7 +12,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .learner import AgentConfig
+from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig
+from .learner.features import CONTEXT_FIELDS
 from .task import TaskSpec
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -23,7 +24,8 @@ class ConfigError(Exception):
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    # NaN and infinities are refused everywhere: one would poison the learner's weights and then its file.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class TaskSettings(_Section):
@@ -34,7 +36,8 @@ class TaskSettings(_Section):
                                                  description="width of each object class, mm")
     positions: int = Field(5, ge=1, le=100, description="steps from the station to the object")
     press_reward: float = Field(-1.0, le=0, description="reward per explicit press")
-    step_reward: float = Field(0.0, le=0, description="optional per-step cost (0 = off, the seed)")
+    step_reward: float = Field(PRODUCT_STEP_REWARD, le=0,
+                               description="reward per tick (the product's step cost; 0 in the seed)")
     completion_reward: float = 0.0
     max_steps: int = Field(100, ge=1, description="ticks before an episode is truncated")
 
@@ -44,27 +47,46 @@ class TaskSettings(_Section):
                         self.max_steps)
 
 
+ContextField = Literal["position", "returning", "grip_age"]
+assert set(ContextField.__args__) == set(CONTEXT_FIELDS)  # type: ignore[attr-defined]
+
+
 class LearnerSettings(_Section):
+    """The product learner's defaults (gripdrive.learner.product); docs/seed.toml sets the seed's."""
+
     features: Literal["siv", "baseline", "nosiv"] = "siv"
     alpha: float = Field(0.5, gt=0, le=1, description="step size on Q(s,a) (divided over active features)")
     gamma: float = Field(1.0, ge=0, le=1)
-    lam: float = Field(0.0, ge=0, le=1, description="trace decay lambda")
-    epsilon: float = Field(0.1, ge=0, le=1)
+    lam: float = Field(PRODUCT_LEARNER["lam"], ge=0, le=1, description="trace decay lambda")
+    epsilon: float = Field(PRODUCT_LEARNER["epsilon"], ge=0, le=1)
     policy: Literal["egreedy", "softmax"] = "egreedy"
     temperature: PositiveFloat = 0.1
-    trace: Literal["accumulating", "replacing", "true_online"] = "accumulating"
+    trace: Literal["accumulating", "replacing", "true_online"] = PRODUCT_LEARNER["trace"]
     q_learning: bool = False
     numtilings: int = Field(8, ge=1, le=64)
-    table_size: int = Field(512, ge=8, le=1 << 20)
+    table_size: int = Field(PRODUCT_LEARNER["table_size"], ge=8, le=1 << 20)
     alpha_per_feature: bool = True
     bias: bool = Field(True, description="the seed's bias feature: one always-active weight per action")
+    context: list[ContextField] = Field(list(PRODUCT_LEARNER["context"]),
+                                        description="fields tiled with the feature set's ([] = the seed)")
+    tile_widths: dict[str, PositiveFloat] = Field(dict(PRODUCT_LEARNER["tile_widths"]),
+                                                  description="tile width per field, in its units")
+
+    @model_validator(mode="after")
+    def _learnable(self) -> LearnerSettings:
+        try:  # the learner's own checks (step size that diverges, unknown tile-width field, ...)
+            self.agent_config(n_actions=2, seed=0)
+        except (ValueError, KeyError) as e:
+            raise ValueError(str(e).strip("'\"")) from None
+        return self
 
     def agent_config(self, n_actions: int, seed: int) -> AgentConfig:
         return AgentConfig(n_actions=n_actions, features=self.features, alpha=self.alpha, gamma=self.gamma,
                            lam=self.lam, epsilon=self.epsilon, policy=self.policy,
                            temperature=self.temperature, trace=self.trace, q_learning=self.q_learning,
                            numtilings=self.numtilings, table_size=self.table_size,
-                           alpha_per_feature=self.alpha_per_feature, bias=self.bias, seed=seed)
+                           alpha_per_feature=self.alpha_per_feature, bias=self.bias,
+                           tile_widths=dict(self.tile_widths), context=tuple(self.context), seed=seed)
 
 
 class ClassifierSettings(_Section):
@@ -99,10 +121,18 @@ class UserSettings(_Section):
     press_miss_rate: float = Field(0.0, ge=0, le=1, description="chance the user forgets to press")
     change_at_episode: int | None = Field(None, ge=0, description="episode at which preference changes")
     changed_preference: list[int] | None = None
+    press_after_failed_grasp: bool = Field(True, description="a failed grasp with an unwanted grip is pressed "
+                                                             "even though the arm returns by itself")
+    patience_ticks: int = Field(30, ge=0, description="press when an episode has run this many ticks without "
+                                                      "a grasp, and every as many after; 0: never")
+    gesture_flip_rate: float = Field(0.05, ge=0, le=1, description="chance a new grip's verdict first comes out "
+                                                                   "wrong and is corrected")
+    gesture_flip_ticks: tuple[int, int] = Field((1, 2), description="how long such a slip lasts, ticks")
+    rest_at_episode_start: bool = Field(True, description="the user's hand is flat when a new object is placed")
 
     @model_validator(mode="after")
     def _ranges(self) -> UserSettings:
-        for name in ("gesture_delay_ticks", "press_delay_ticks"):
+        for name in ("gesture_delay_ticks", "press_delay_ticks", "gesture_flip_ticks"):
             lo, hi = getattr(self, name)
             if not 0 <= lo <= hi:
                 raise ValueError(f"{name} must be 0 <= low <= high")

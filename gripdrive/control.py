@@ -68,6 +68,7 @@ class EpisodeRecord:
     presses: int
     reward: float
     outcome: str  # "grasped" | "truncated" | "aborted"
+    approaches: int = 0  # times the arm set off from the station toward the object
 
     @property
     def correct(self) -> bool | None:
@@ -218,14 +219,18 @@ class ControlLoop:
         if state.faulted:
             raise DeviceFault(state.faults)
         presses = self.feedback.drain()
-        hand = self.classifier.classify(self.sensor.latest() if self.sensor else None, now)
         command: Command
         action: int | None = None
         reward = 0.0
-        if not self._in_episode:
+        starting = not self._in_episode
+        if starting:
+            # The object is placed before the hand is read, so the first state shows the user's hand as it
+            # is now, not the verdict the user gave at the end of the last episode.
             obj = self.source.begin(self._episode)
             self._preferred = self.source.preferred_grip(obj)
             self.tracker.begin(obj)
+        hand = self.classifier.classify(self.sensor.latest() if self.sensor else None, now)
+        if starting:
             # Presses before the episode began are about the last one's home run: not this episode's.
             mask = self.task.mask(self.tracker.state)
             action = self.agent.start(self.tracker.features(int(hand)), mask)
@@ -238,7 +243,7 @@ class ControlLoop:
                 if seen.terminal:
                     self.agent.end(seen.reward)
                 else:
-                    self.agent.truncate(seen.reward, self.tracker.features(int(hand)))
+                    self.agent.truncate(seen.reward, self.tracker.features(int(hand)), seen.mask)
                 self._finish_episode("grasped" if seen.terminal else "truncated")
                 command = Command(CommandKind.HOME)
             else:
@@ -260,7 +265,7 @@ class ControlLoop:
     def _finish_episode(self, outcome: str) -> None:
         s = self.tracker.state
         record = EpisodeRecord(self._episode, s.object_class, self._preferred, s.grip, s.steps, s.presses,
-                               self.tracker.total_reward, outcome)
+                               self.tracker.total_reward, outcome, self.tracker.approaches)
         self.records.append(record)
         self._episode += 1
         self._in_episode = False

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from .devices.base import Command, CommandKind, DeviceState, Direction, GraspState
-from .learner.features import GRIP_WIDTH, HAND_STATE, OBJECT_SIZE
+from .learner.features import GRIP_AGE, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, POSITION, RETURNING
 from .task import Phase, Task, TaskState
 
 
@@ -28,10 +28,14 @@ class EpisodeTracker:
         self.task = task
         self.state: TaskState = task.reset(0)
         self.total_reward = 0.0
+        self.grip_age = 0  # ticks since the grip last changed (0 in the tick it changed)
+        self.approaches = 0  # times the arm set off from the station this episode
 
     def begin(self, object_class: int) -> None:
         self.state = self.task.reset(object_class)
         self.total_reward = 0.0
+        self.grip_age = 0
+        self.approaches = 0
 
     def acted(self) -> None:
         """One action was sent to the device."""
@@ -52,6 +56,9 @@ class EpisodeTracker:
         held = True if device.grasp is GraspState.HELD else (
             False if device.grasp is GraspState.FAILED else before.grasp_held)
         after = replace(before, position=device.position, grip=device.grip, phase=phase, grasp_held=held)
+        self.grip_age = 0 if after.grip != before.grip else self.grip_age + 1
+        if before.position == 0 and after.position > 0:
+            self.approaches += 1
         for _ in range(presses):
             after = self.task.press(after)
         reward = self.task.reward(before, after, presses)
@@ -67,6 +74,9 @@ class EpisodeTracker:
             GRIP_WIDTH: 0.0 if s.grip is None else spec.grip_widths_mm[s.grip],
             OBJECT_SIZE: spec.object_sizes_mm[s.object_class],
             HAND_STATE: float(hand_state),
+            POSITION: float(s.position),
+            RETURNING: 1.0 if s.phase is Phase.RETURNING else 0.0,
+            GRIP_AGE: float(self.grip_age),
         }
 
 

@@ -17,6 +17,22 @@ class EpisodeLike(Protocol):
     def correct(self) -> bool | None: ...
 
 
+def episodes_to_learn(met: Sequence[bool], run: int = 3) -> int | None:
+    """The episode (1-based) by which the user's preference is met: the last of the first ``run`` episodes
+    in a row that ``met`` it (completed with the wanted grip and no press). None if it never was."""
+    streak = 0
+    for i, ok in enumerate(met):
+        streak = streak + 1 if ok else 0
+        if streak >= run:
+            return i + 1
+    return None
+
+
+def preference_met(outcome: str, correct: bool | None, presses: int) -> bool:
+    """An episode that did the job: the object held with the wanted grip, and no press."""
+    return outcome == "grasped" and correct is True and presses == 0
+
+
 def blocks(n: int, k: int) -> list[range]:
     """``n`` episodes in ``k`` nearly equal consecutive blocks (fewer if n < k; none if n == 0)."""
     if n <= 0:

@@ -69,6 +69,11 @@ class TaskSpec:
         return self.n_grips + 2
 
     @property
+    def optimum_steps(self) -> int:
+        """The shortest episode: select the wanted grip, then K steps to the object."""
+        return 1 + self.positions
+
+    @property
     def toward_object(self) -> int:
         """Action index of one step toward the object (the seed's arrow left)."""
         return self.n_grips

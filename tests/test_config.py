@@ -3,11 +3,35 @@ import pytest
 from gripdrive.config import ConfigError, load_settings
 
 
-def test_defaults_are_the_seeds():
+def test_defaults_are_the_product_learner_and_docs_seed_toml_is_the_seeds():
+    from pathlib import Path
+
+    from gripdrive.learner import PRODUCT_LEARNER, AgentConfig
+    from gripdrive.task import TaskSpec
+
     s = load_settings(None)
     cfg = s.learner.agent_config(n_actions=6, seed=0)
-    assert (cfg.lam, cfg.alpha, cfg.gamma, cfg.epsilon) == (0.0, 0.5, 1.0, 0.1)
-    assert s.task.spec().n_grips == 4 and s.task.spec().n_objects == 2
+    assert cfg == AgentConfig(n_actions=6, **PRODUCT_LEARNER)
+    assert s.task.spec().n_grips == 4 and s.task.spec().n_objects == 2 and s.task.spec().step_reward < 0
+    seed = load_settings(Path(__file__).parent.parent / "docs" / "seed.toml")
+    assert seed.learner.agent_config(n_actions=6, seed=0) == AgentConfig(n_actions=6)
+    assert seed.task.spec() == TaskSpec()
+
+
+@pytest.mark.parametrize("toml,field", [
+    ("[learner]\nalpha_per_feature = false\nalpha = 0.5\n", "learner"),  # 0.5 x 9 features: diverges
+    ("[task]\ncompletion_reward = nan\n", "task.completion_reward"),
+    ("[task]\npress_reward = -inf\n", "task.press_reward"),
+    ("[task]\nstep_reward = -inf\n", "task.step_reward"),
+    ("[learner]\ncontext = ['position', 'elbow']\n", "learner.context"),
+    ("[learner]\ntile_widths = {nope = 1.0}\n", "learner"),
+])
+def test_settings_that_would_poison_the_learner_are_refused_at_start_up(tmp_path, toml, field):
+    p = tmp_path / "bad.toml"
+    p.write_text(toml)
+    with pytest.raises(ConfigError) as e:
+        load_settings(p)
+    assert str(e.value).startswith(field) and "\n" not in str(e.value)
 
 
 @pytest.mark.parametrize("toml,field", [

@@ -33,7 +33,8 @@ def test_the_protocol_is_paired_and_its_order_shuffled():
 def row(agent, run, episode, steps, presses, user=0, variant="seed"):
     return {"study": "t", "variant": variant, "user": user, "run": run, "agent": agent, "order": 0,
             "episode": episode, "object": 0, "object_size_mm": 40.0, "preferred_grip": 1, "final_grip": 1,
-            "correct": True, "steps": steps, "presses": presses, "reward": -presses, "outcome": "grasped"}
+            "correct": True, "steps": steps, "presses": presses, "reward": -presses, "outcome": "grasped",
+            "approaches": 1, "optimum_steps": 6}
 
 
 def test_paper_metrics_on_a_hand_made_log(tmp_path):
@@ -77,7 +78,8 @@ def test_a_small_study_and_drift_run_from_the_cli(tmp_path):
     out = subprocess.run([sys.executable, "-m", "gripdrive", "experiment", "drift", "--users", "2",
                           "--out", str(tmp_path / "d"), "--quiet"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
-    assert "readapt_over_scratch" in json.loads(out.stdout)["siv"]
+    drift = json.loads(out.stdout)
+    assert "readapt_over_scratch" in drift["seed"]["siv"] and "readapt_over_scratch" in drift["product"]["siv"]
 
 
 def test_ray_gives_the_same_rows_as_the_local_pool():

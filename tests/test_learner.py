@@ -27,7 +27,7 @@ def run_chain_episode(agent, length=5, max_steps=100):
             agent.end(-1.0)
             return step
         a = agent.step(-1.0, chain_obs(pos), [1, 1])
-    agent.truncate(-1.0, chain_obs(pos))
+    agent.truncate(-1.0, chain_obs(pos), [1, 1])
     return max_steps
 
 
@@ -69,7 +69,7 @@ def oracle_episode(agent, task, obj, preference, rng):
             agent.end(reward + (spec.press_reward if s.grip != preference[obj] else 0.0))
             return s
         if tr.truncated:
-            agent.truncate(reward, obs(s))
+            agent.truncate(reward, obs(s), task.mask(s))
             return s
         a = agent.step(reward, obs(s), task.mask(s))
 

@@ -15,7 +15,8 @@ from ..sensing.base import RollClassifier
 from ..task import Task, TaskSpec
 
 OUTCOME_FIELDS = ("study", "variant", "user", "run", "agent", "order", "episode", "object", "object_size_mm",
-                  "preferred_grip", "final_grip", "correct", "steps", "presses", "reward", "outcome")
+                  "preferred_grip", "final_grip", "correct", "steps", "presses", "reward", "outcome", "approaches",
+                  "optimum_steps")
 
 
 @dataclass(frozen=True)
@@ -66,7 +67,8 @@ async def _run(block: Block) -> list[dict[str, Any]]:
                      "agent": block.agent, "order": block.order, "episode": r.episode + 1, "object": r.object_class,
                      "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
                      "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
-                     "reward": r.reward, "outcome": r.outcome})
+                     "reward": r.reward, "outcome": r.outcome, "approaches": r.approaches,
+                     "optimum_steps": spec.optimum_steps})
     return rows
 
 

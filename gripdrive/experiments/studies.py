@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import random
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from ..learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
+from ..metrics import episodes_to_learn, preference_met
 from ..task import TaskSpec
 from . import output
 from .blocks import Block, run_blocks
@@ -28,10 +32,23 @@ def _preference(spec: TaskSpec, rng: random.Random) -> tuple[int, ...]:
     return random_preference(spec, rng)
 
 
+@dataclass(frozen=True)
+class Overrides:
+    """Settings a study's ``--config`` file sets explicitly, applied to every block over its variant."""
+
+    task: tuple[tuple[str, Any], ...] = ()
+    learner: tuple[tuple[str, Any], ...] = ()
+    user: tuple[tuple[str, Any], ...] = ()
+
+    def spec(self, spec: TaskSpec) -> TaskSpec:
+        return replace(spec, **dict(self.task)) if self.task else spec
+
+
 # ----- the seed's protocol ------------------------------------------------------------------------------------
 def paper_blocks(seed: int = 0, runs: int = 3, episodes: int = 15, arm: str = "pybullet",
-                 spec: TaskSpec | None = None) -> list[Block]:
-    spec = spec or TaskSpec()
+                 overrides: Overrides | None = None) -> list[Block]:
+    overrides = overrides or Overrides()
+    spec = overrides.spec(TaskSpec())
     rng = random.Random(seed)
     blocks = []
     for run in range(1, runs + 1):
@@ -39,7 +56,8 @@ def paper_blocks(seed: int = 0, runs: int = 3, episodes: int = 15, arm: str = "p
         objects = tuple(rng.randrange(spec.n_objects) for _ in range(episodes))
         user_seed = rng.randrange(2**31)
         for agent in AGENTS:
-            blocks.append(Block(agent, objects, pref, seed=user_seed, study="paper", run=run, spec=spec, arm=arm))
+            blocks.append(Block(agent, objects, pref, seed=user_seed, study="paper", run=run, spec=spec, arm=arm,
+                                learner=overrides.learner, user_profile=overrides.user))
     rng.shuffle(blocks)
     return [replace(b, order=i + 1) for i, b in enumerate(blocks)]
 
@@ -82,6 +100,7 @@ def paper_summary(rows: list[dict[str, Any]]) -> dict[str, Any]:
 
 # ----- many simulated users -----------------------------------------------------------------------------------
 def random_profile(rng: random.Random) -> tuple[tuple[str, Any], ...]:
+    """One simulated user's reaction times and error rates, as the first build drew them."""
     lo = rng.randint(0, 2)
     plo = rng.randint(lo + 1, lo + 3)
     return (("gesture_delay_ticks", (lo, lo + rng.randint(0, 2))), ("press_delay_ticks", (plo, plo + 2)),
@@ -89,6 +108,21 @@ def random_profile(rng: random.Random) -> tuple[tuple[str, Any], ...]:
             ("dropout_rate", round(rng.uniform(0.0, 0.05), 3)), ("roll_noise_deg", round(rng.uniform(4, 15), 1)))
 
 
+def later_profile(user_seed: int) -> tuple[tuple[str, Any], ...]:
+    """The user's draws for behaviours added after the first build, from the user's own seed (so adding them
+    changed none of the first build's draws)."""
+    own = random.Random(f"{user_seed}-profile")
+    return (("gesture_flip_rate", round(own.uniform(0.0, 0.1), 3)),)
+
+
+_PRODUCT = {"spec": TaskSpec(step_reward=PRODUCT_STEP_REWARD), "learner": tuple(PRODUCT_LEARNER.items())}
+_SIX_BY_THREE = {"grip_widths_mm": (30.0, 45.0, 60.0, 75.0, 90.0, 105.0), "grip_stroke_mm": 35.0,
+                 "object_sizes_mm": (40.0, 65.0, 95.0)}
+_INSTANT = (("gesture_delay_ticks", (0, 0)),)
+_CLEAN = (("gesture_error_rate", 0.0), ("gesture_flip_rate", 0.0))
+
+# A variant: the task (spec), AgentConfig overrides (learner) and UserProfile overrides (user, applied over
+# each user's drawn profile) that all three agents of a user meet.
 VARIANTS: dict[str, dict[str, Any]] = {
     "seed": {},
     "qlearning": {"learner": (("q_learning", True),)},
@@ -96,53 +130,90 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # The seed's all-zero reward with γ = 1 gives no reason to finish: the same agents with a completion
     # reward and discounting, to see how much of the wandering that explains.
     "shaped": {"spec": TaskSpec(completion_reward=1.0), "learner": (("gamma", 0.9),)},
-    "6x3": {"spec": TaskSpec(grip_widths_mm=(30.0, 45.0, 60.0, 75.0, 90.0, 105.0), grip_stroke_mm=35.0,
-                             object_sizes_mm=(40.0, 65.0, 95.0))},
+    "6x3": {"spec": TaskSpec(**_SIX_BY_THREE)},
+    # The product learner (gripdrive.learner.product) and the product's step cost.
+    "product": _PRODUCT,
+    # The gesture's delay x its errors, for the product learner: each alone, and neither.
+    "product-instant": {**_PRODUCT, "user": _INSTANT},
+    "product-clean": {**_PRODUCT, "user": _CLEAN},
+    "product-instant-clean": {**_PRODUCT, "user": _INSTANT + _CLEAN + (("dropout_rate", 0.0),)},
+    # 6 grips x 3 objects with a slow, error-prone user.
+    "product-6x3-slow": {"spec": TaskSpec(**_SIX_BY_THREE, step_reward=PRODUCT_STEP_REWARD),
+                         "learner": _PRODUCT["learner"],
+                         "user": (("gesture_delay_ticks", (4, 6)), ("press_delay_ticks", (7, 9)),
+                                  ("gesture_error_rate", 0.1))},
 }
+DEFAULT_VARIANTS = ("seed", "qlearning", "softmax", "shaped", "6x3", "product", "product-6x3-slow")
+
+
+def variant_spec(variant: str, overrides: Overrides = Overrides()) -> TaskSpec:
+    return overrides.spec(VARIANTS[variant].get("spec", TaskSpec()))
 
 
 def study_blocks(users: int, seed: int = 0, episodes: int = 15, arm: str = "kinematic",
-                 variants: tuple[str, ...] = ("seed", "qlearning", "softmax", "shaped", "6x3")) -> list[Block]:
+                 variants: tuple[str, ...] = DEFAULT_VARIANTS, overrides: Overrides = Overrides()
+                 ) -> list[Block]:
     rng = random.Random(seed)
     blocks = []
     for u in range(users):
         profile = random_profile(rng)
         user_seed = rng.randrange(2**31)
+        profile += later_profile(user_seed)
         for v in variants:
-            spec = VARIANTS[v].get("spec", TaskSpec())
+            spec = variant_spec(v, overrides)
             vrng = random.Random(f"{user_seed}-{v}")  # str seeds hash with SHA-512: stable across runs
             pref = _preference(spec, vrng)
             objects = tuple(vrng.randrange(spec.n_objects) for _ in range(episodes))
             for agent in AGENTS:
                 blocks.append(Block(agent, objects, pref, seed=user_seed, study="study", variant=v, user=u,
-                                    spec=spec, learner=VARIANTS[v].get("learner", ()), user_profile=profile,
+                                    spec=spec, learner=VARIANTS[v].get("learner", ()) + overrides.learner,
+                                    user_profile=profile + VARIANTS[v].get("user", ()) + overrides.user,
                                     arm=arm))
     return blocks
 
 
-def optimum_steps(spec: TaskSpec) -> int:
-    """Select the wanted grip, then K steps to the object."""
-    return 1 + spec.positions
-
-
-def study_summary(rows: list[dict[str, Any]], seed: int = 0) -> dict[str, Any]:
+def study_summary(rows: list[dict[str, Any]], seed: int = 0,
+                  optimum: Callable[[str], int] | None = None) -> dict[str, Any]:
+    """Per variant: presses per user and their ratios (the seed's measure), and whether the hand does the
+    job — completion and steps over the optimum late on, presses per approach, episodes until learned."""
     out: dict[str, Any] = {}
     for (variant,), vrows in sorted(group(rows, "variant").items()):
         per_user = group(vrows, "user", "agent")
         users = sorted({r["user"] for r in vrows})
-        pushes = {a: [total(per_user[(u, a)], "presses") for u in users] for a in AGENTS}
-        late = {a: [mean([r for r in per_user[(u, a)] if 11 <= r["episode"] <= 15], "steps") for u in users]
-                for a in AGENTS}
-        spec = VARIANTS[variant].get("spec", TaskSpec())
-        out[variant] = {
+        agents = [a for a in AGENTS if any((u, a) in per_user for u in users)]
+        pushes = {a: [total(per_user[(u, a)], "presses") for u in users] for a in agents}
+        late_rows = {a: [[r for r in per_user[(u, a)] if 11 <= r["episode"] <= 15] for u in users] for a in agents}
+        late = {a: [mean(rs, "steps") for rs in late_rows[a]] for a in agents}
+        done = {a: [sum(r["outcome"] == "grasped" for r in rs) / len(rs) if rs else float("nan")
+                    for rs in late_rows[a]] for a in agents}
+        approaches = {a: [total(per_user[(u, a)], "approaches") for u in users] for a in agents}
+        learned = {a: [_learned_at(per_user[(u, a)]) for u in users] for a in agents}
+        n_episodes = max(r["episode"] for r in vrows)
+        opt = optimum(variant) if optimum else vrows[0]["optimum_steps"]
+        v: dict[str, Any] = {
             "users": len(users),
-            "pushes_per_user": {a: _ci(bootstrap_ci(pushes[a], seed=seed)) for a in AGENTS},
-            "pushes_siv_over_nosiv": _ci(ratio_ci(pushes["siv"], pushes["nosiv"], seed=seed)),
-            "pushes_siv_over_baseline": _ci(ratio_ci(pushes["siv"], pushes["baseline"], seed=seed)),
-            "steps_per_episode_11_15": {a: _ci(bootstrap_ci(late[a], seed=seed)) for a in AGENTS},
-            "optimum_steps": optimum_steps(spec),
+            "pushes_per_user": {a: _ci(bootstrap_ci(pushes[a], seed=seed)) for a in agents},
+            "steps_per_episode_11_15": {a: _ci(bootstrap_ci(late[a], seed=seed)) for a in agents},
+            "optimum_steps": opt,
+            "steps_11_15_over_optimum": {a: round(float(np.nanmean(late[a])) / opt, 3) for a in agents},
+            "completion_rate_11_15": {a: _ci(bootstrap_ci(done[a], seed=seed)) for a in agents},
+            "presses_per_approach": {a: _ci(ratio_ci(pushes[a], approaches[a], seed=seed)) for a in agents},
+            # Users whose preference was never met count as n_episodes + 1 (a floor on the true figure).
+            "episodes_to_learn": {a: _ci(bootstrap_ci([n_episodes + 1 if e is None else e for e in learned[a]],
+                                                      seed=seed)) for a in agents},
+            "learned_by_users": {a: round(sum(e is not None for e in learned[a]) / len(users), 3) for a in agents},
         }
+        if {"siv", "nosiv"} <= set(agents):
+            v["pushes_siv_over_nosiv"] = _ci(ratio_ci(pushes["siv"], pushes["nosiv"], seed=seed))
+        if {"siv", "baseline"} <= set(agents):
+            v["pushes_siv_over_baseline"] = _ci(ratio_ci(pushes["siv"], pushes["baseline"], seed=seed))
+        out[variant] = v
     return out
+
+
+def _learned_at(rows: list[dict[str, Any]]) -> int | None:
+    ordered = sorted(rows, key=lambda r: r["episode"])
+    return episodes_to_learn([preference_met(r["outcome"], r["correct"], r["presses"]) for r in ordered])
 
 
 def _ci(t: tuple[float, float, float]) -> dict[str, Any]:
@@ -166,28 +237,34 @@ def study_figures(summary: dict[str, Any], out_dir: Path) -> list[Path]:
 
 
 # ----- preference drift ---------------------------------------------------------------------------------------
-def drift_blocks(users: int, seed: int = 0, before: int = 15, after: int = 15, arm: str = "kinematic"
+def drift_blocks(users: int, seed: int = 0, before: int = 15, after: int = 15, arm: str = "kinematic",
+                 variants: tuple[str, ...] = ("seed", "product"), overrides: Overrides = Overrides()
                  ) -> list[Block]:
-    """Per user: an agent that learned preference A for ``before`` episodes meets preference B (variant
-    "drift"), and a fresh agent that meets B from the start (variant "scratch")."""
+    """Per user and variant: an agent that learned preference A for ``before`` episodes meets preference B
+    (``<variant>/drift``), and a fresh agent that meets B from the start (``<variant>/scratch``)."""
     from sim_devices.user import random_preference
 
-    spec = TaskSpec()
     rng = random.Random(seed)
     blocks = []
     for u in range(users):
         user_seed = rng.randrange(2**31)
-        a = random_preference(spec, rng)
-        b = a
-        while b == a and len(spec.feasible_grips(0)) > 1:
-            b = random_preference(spec, rng)
-        objects = tuple(rng.randrange(spec.n_objects) for _ in range(before + after))
-        change = (("change_at_episode", before), ("changed_preference", b))
-        for agent in AGENTS:
-            blocks.append(Block(agent, objects, a, seed=user_seed, study="drift", variant="drift", user=u,
-                                user_profile=change, arm=arm))
-            blocks.append(Block(agent, objects[before:], b, seed=user_seed, study="drift", variant="scratch",
-                                user=u, arm=arm))
+        for v in variants:
+            spec = variant_spec(v, overrides)
+            vrng = random.Random(f"{user_seed}-{v}")
+            a = random_preference(spec, vrng)
+            b = a
+            while b == a and len(spec.feasible_grips(0)) > 1:
+                b = random_preference(spec, vrng)
+            objects = tuple(vrng.randrange(spec.n_objects) for _ in range(before + after))
+            change = (("change_at_episode", before), ("changed_preference", b))
+            learner = VARIANTS[v].get("learner", ()) + overrides.learner
+            profile = VARIANTS[v].get("user", ()) + overrides.user
+            for agent in AGENTS:
+                blocks.append(Block(agent, objects, a, seed=user_seed, study="drift", variant=f"{v}/drift", user=u,
+                                    spec=spec, learner=learner, user_profile=profile + change, arm=arm))
+                blocks.append(Block(agent, objects[before:], b, seed=user_seed, study="drift",
+                                    variant=f"{v}/scratch", user=u, spec=spec, learner=learner,
+                                    user_profile=profile, arm=arm))
     return blocks
 
 
@@ -195,25 +272,30 @@ def drift_summary(rows: list[dict[str, Any]], before: int = 15, seed: int = 0) -
     by = group(rows, "variant", "user", "agent")
     users = sorted({r["user"] for r in rows})
     out: dict[str, Any] = {}
-    for a in AGENTS:
-        readapt = [total([r for r in by[("drift", u, a)] if r["episode"] > before], "presses") for u in users]
-        scratch = [total(by[("scratch", u, a)], "presses") for u in users]
-        out[a] = {"presses_after_change": _ci(bootstrap_ci(readapt, seed=seed)),
-                  "presses_from_scratch": _ci(bootstrap_ci(scratch, seed=seed)),
-                  "readapt_over_scratch": _ci(ratio_ci(readapt, scratch, seed=seed))}
+    for v in sorted({r["variant"].split("/")[0] for r in rows}):
+        out[v] = {}
+        for a in AGENTS:
+            readapt = [total([r for r in by[(f"{v}/drift", u, a)] if r["episode"] > before], "presses")
+                       for u in users]
+            scratch = [total(by[(f"{v}/scratch", u, a)], "presses") for u in users]
+            out[v][a] = {"presses_after_change": _ci(bootstrap_ci(readapt, seed=seed)),
+                         "presses_from_scratch": _ci(bootstrap_ci(scratch, seed=seed)),
+                         "readapt_over_scratch": _ci(ratio_ci(readapt, scratch, seed=seed))}
     return out
 
 
 def drift_figure(summary: dict[str, Any], out_dir: Path) -> Path:
-    return output.grouped_figure(out_dir / "drift_presses.png", "presses to (re)learn preference B",
-                                 list(AGENTS), {"after a change": [summary[a]["presses_after_change"]["mean"]
-                                                                  for a in AGENTS],
-                                                "from scratch": [summary[a]["presses_from_scratch"]["mean"]
-                                                                 for a in AGENTS]}, "presses over 15 episodes")
+    labels = [f"{v} {a}" for v in summary for a in AGENTS]
+    return output.grouped_figure(out_dir / "drift_presses.png", "presses to (re)learn preference B", labels,
+                                 {"after a change": [summary[v][a]["presses_after_change"]["mean"]
+                                                     for v in summary for a in AGENTS],
+                                  "from scratch": [summary[v][a]["presses_from_scratch"]["mean"]
+                                                   for v in summary for a in AGENTS]}, "presses over 15 episodes")
 
 
 Progress = Callable[[int, int, Block], None]
 
 
-def run(blocks: list[Block], executor: str, progress: Progress | None = None) -> list[dict[str, Any]]:
-    return run_blocks(blocks, executor=executor, progress=progress)
+def run(blocks: list[Block], executor: str, progress: Progress | None = None, workers: int | None = None
+        ) -> list[dict[str, Any]]:
+    return run_blocks(blocks, executor=executor, workers=workers, progress=progress)

@@ -12,6 +12,7 @@ A firmware host runs it inside its own loop::
 from .agent import AgentConfig, SarsaAgent
 from .features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, FeatureSet
 from .persistence import LearnerFileError, load, save
+from .product import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
 from .tiles import IndexHashTable, TileCoder, tiles
 
 __all__ = [
@@ -19,6 +20,8 @@ __all__ = [
     "GRIP_WIDTH",
     "HAND_STATE",
     "OBJECT_SIZE",
+    "PRODUCT_LEARNER",
+    "PRODUCT_STEP_REWARD",
     "AgentConfig",
     "FeatureSet",
     "IndexHashTable",

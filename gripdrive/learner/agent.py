@@ -19,6 +19,7 @@ exploratory action).
 
 from __future__ import annotations
 
+import math
 import operator
 import random
 from collections.abc import Mapping, Sequence
@@ -54,9 +55,11 @@ class AgentConfig:
     alpha_per_feature: bool = True
     bias: bool = True
     tile_widths: dict[str, float] = field(default_factory=dict)
+    context: tuple[str, ...] = ()  # fields tiled with the feature set's (features.CONTEXT_FIELDS); seed: none
     seed: int = 0
 
     def __post_init__(self) -> None:
+        object.__setattr__(self, "context", tuple(self.context))  # a list from a JSON header or TOML
         checks = [
             (self.n_actions >= 1, "n_actions must be >= 1"),
             (self.alpha > 0, "alpha must be > 0"),
@@ -68,11 +71,26 @@ class AgentConfig:
             (self.trace in ("accumulating", "replacing", "true_online"), f"unknown trace {self.trace!r}"),
             (self.numtilings >= 1, "numtilings must be >= 1"),
             (self.table_size >= self.numtilings, "table_size must be >= numtilings"),
+            # One update moves Q(s, a) by (step on Q) x the TD error; at 2 or more every update overshoots
+            # by more than it corrects, and the weights grow without bound.
+            (self.q_step_size < 2.0, f"alpha: one update would move Q(s, a) by {self.q_step_size:g} x the TD "
+                                     "error (alpha x active features with alpha_per_feature = false); "
+                                     "it must stay below 2 or the weights diverge"),
         ]
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
-        FeatureSet.named(self.features, self.tile_widths, self.bias)  # validates the name and widths
+        FeatureSet.named(self.features, self.tile_widths, self.bias, tuple(self.context))
+
+    @property
+    def n_active(self) -> int:
+        """Active features per state: one tile per tiling, plus the bias."""
+        return self.numtilings + (1 if self.bias else 0)
+
+    @property
+    def q_step_size(self) -> float:
+        """How far one update moves Q(s, a), as a fraction of the TD error."""
+        return self.alpha if self.alpha_per_feature else self.alpha * self.n_active
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -87,14 +105,14 @@ class SarsaAgent:
 
     def __init__(self, config: AgentConfig) -> None:
         self.config = config
-        self.features = FeatureSet.named(config.features, config.tile_widths, config.bias)
+        self.features = FeatureSet.named(config.features, config.tile_widths, config.bias, tuple(config.context))
         self.coder = TileCoder(config.numtilings, config.table_size)
         rows = config.table_size + (1 if config.bias else 0)
         self.weights = np.zeros((config.n_actions, rows), dtype=np.float64)
         self.traces: np.ndarray | None = (
             np.zeros_like(self.weights) if config.lam > 0.0 else None
         )
-        n_active = config.numtilings + (1 if config.bias else 0)
+        n_active = config.n_active
         self.step_size = config.alpha / n_active if config.alpha_per_feature else config.alpha
         self.rng = random.Random(config.seed)
         self._ones = np.ones(n_active)
@@ -113,6 +131,7 @@ class SarsaAgent:
         self.q_old = 0.0
         self.episodes = 0
         self.steps = 0
+        self.nonfinite_q = 0  # decisions taken while some Q value was NaN or infinite (see _select)
 
     # ----- the RL-Glue face ---------------------------------------------------------------------------
     def start(self, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
@@ -156,10 +175,12 @@ class SarsaAgent:
         self._update(x_prev, a_prev, reward, 0.0, 0.0)
         self._finish()
 
-    def truncate(self, reward: float, obs: Mapping[str, float]) -> None:
-        """The episode was cut off (time limit) in a non-terminal state: bootstrap from its greedy value."""
+    def truncate(self, reward: float, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> None:
+        """The episode was cut off (time limit) in a non-terminal state: bootstrap from the greedy value of
+        the actions ``mask`` allows there (an action the hand could not take has no value to offer)."""
         x_prev, a_prev = self._require_episode()
-        q_next = max(self._q_all(self.active_features(obs)))
+        q_all = self._q_all(self.active_features(obs))
+        q_next = max(q_all[a] for a in self._allowed(mask))
         self._update(x_prev, a_prev, reward, self.config.gamma * q_next, q_next)
         self._finish()
 
@@ -229,6 +250,11 @@ class SarsaAgent:
     def _select(self, q: list[float], mask: Sequence[bool] | Sequence[int]) -> int:
         cfg = self.config
         allowed = self._allowed(mask)
+        if not all(math.isfinite(q[a]) for a in allowed):
+            # Weights poisoned by a non-finite reward or a hand-edited file: keep acting (a random allowed
+            # action, never a crash mid-episode) and count it so the host can report it.
+            self.nonfinite_q += 1
+            return allowed[int(self.rng.random() * len(allowed))]
         if cfg.policy == "softmax":
             return policies.softmax(q, allowed, cfg.temperature, self.rng)
         return policies.epsilon_greedy(q, allowed, cfg.epsilon, self.rng)

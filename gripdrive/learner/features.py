@@ -3,6 +3,13 @@
 The seed's vectors: ``baseline`` [grip size, object size, bias], ``siv`` [grip size, hand state, bias],
 ``nosiv`` [grip size, bias]. The bias is one always-active weight per action, not tile coded.
 Observations are plain mappings, so a firmware host can fill them from whatever it has.
+
+``context`` fields are tiled together with a feature set's own fields. They are what the product learner
+adds to the seed's vectors (the seed's vectors have none): the arm's ``position`` (steps from the station),
+``returning`` (1 while a press or a failed grasp forces the way back) and ``grip_age`` (ticks since the
+grip last changed — the gesture lags a grip change by the user's reaction time, so the learner needs to
+know how long it has waited for the verdict). ``grip_age`` is clipped at ``GRIP_AGE_CAP``: a host may pass
+the raw count.
 """
 
 from __future__ import annotations
@@ -13,10 +20,19 @@ from dataclasses import dataclass
 GRIP_WIDTH = "grip_width_mm"
 OBJECT_SIZE = "object_size_mm"
 HAND_STATE = "hand_state"  # +1 thumbs up, -1 thumbs down, 0 unknown
+POSITION = "position"  # steps from the station, 0..K
+RETURNING = "returning"  # 1 while the way back is forced (after a press or a failed grasp), else 0
+GRIP_AGE = "grip_age"  # ticks since the grip last changed
+GRIP_AGE_CAP = 5  # longer than any user's reaction delay in the studies: later ticks look alike
+
+CONTEXT_FIELDS = (POSITION, RETURNING, GRIP_AGE)
+# Observed values are clipped into these ranges before tiling (unlisted fields are not clipped).
+FIELD_RANGES: dict[str, tuple[float, float]] = {GRIP_AGE: (0.0, float(GRIP_AGE_CAP)), RETURNING: (0.0, 1.0)}
 
 # Default tile widths: values one width apart never share a tile (tiles3 semantics), so the seed's
 # grips (20 mm apart), objects and the three hand states are told apart exactly.
-DEFAULT_TILE_WIDTHS: dict[str, float] = {GRIP_WIDTH: 20.0, OBJECT_SIZE: 20.0, HAND_STATE: 1.0}
+DEFAULT_TILE_WIDTHS: dict[str, float] = {GRIP_WIDTH: 20.0, OBJECT_SIZE: 20.0, HAND_STATE: 1.0, POSITION: 1.0,
+                                         RETURNING: 1.0, GRIP_AGE: 1.0}
 
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "baseline": (GRIP_WIDTH, OBJECT_SIZE),
@@ -34,19 +50,33 @@ class FeatureSet:
 
     @classmethod
     def named(cls, name: str, tile_widths: Mapping[str, float] | None = None,
-              bias: bool = True) -> FeatureSet:
+              bias: bool = True, context: tuple[str, ...] = ()) -> FeatureSet:
         if name not in FEATURE_SETS:
             raise ValueError(f"unknown feature set {name!r}; known: {', '.join(sorted(FEATURE_SETS))}")
+        unknown = [c for c in context if c not in CONTEXT_FIELDS]
+        if unknown or len(set(context)) != len(context):
+            raise ValueError(f"context: {unknown or list(context)} — each at most once, of "
+                             f"{', '.join(CONTEXT_FIELDS)}")
+        strange = sorted(set(tile_widths or {}) - set(DEFAULT_TILE_WIDTHS))
+        if strange:
+            raise ValueError(f"tile_widths: no field {strange[0]!r} (known: {', '.join(DEFAULT_TILE_WIDTHS)})")
         widths = {**DEFAULT_TILE_WIDTHS, **(tile_widths or {})}
-        fields = FEATURE_SETS[name]
+        fields = FEATURE_SETS[name] + tuple(context)
         for f in fields:
-            if widths[f] <= 0:
+            if not widths[f] > 0:
                 raise ValueError(f"tile width of {f} must be > 0")
         return cls(name, fields, tuple(float(widths[f]) for f in fields), bias)
 
     def encode(self, obs: Mapping[str, float]) -> list[float]:
         """The observation in tile widths, in field order; a KeyError names a missing field."""
-        try:
-            return [float(obs[f]) / w for f, w in zip(self.fields, self.tile_widths, strict=True)]
-        except KeyError as e:
-            raise KeyError(f"observation lacks {e.args[0]!r}, needed by feature set {self.name!r}") from None
+        out = []
+        for f, w in zip(self.fields, self.tile_widths, strict=True):
+            try:
+                v = float(obs[f])
+            except KeyError:
+                raise KeyError(f"observation lacks {f!r}, needed by feature set {self.name!r}") from None
+            lo_hi = FIELD_RANGES.get(f)
+            if lo_hi is not None:
+                v = min(max(v, lo_hi[0]), lo_hi[1])
+            out.append(v / w)
+        return out

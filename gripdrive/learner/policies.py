@@ -37,6 +37,8 @@ def greedy(q: Sequence[float], allowed: Sequence[int], rng: random.Random) -> in
             best, ties = v, [a]
         elif v == best:
             ties.append(a)
+    if not ties:  # every value NaN: no preference to follow, any allowed action will do
+        ties = list(allowed)
     return ties[0] if len(ties) == 1 else ties[int(rng.random() * len(ties))]
 
 
