@@ -147,6 +147,7 @@ class ControlLoop:
         self._recovering_since: float | None = None
         self._preferred: int | None = None
         self.commands_sent = 0
+        self._nonfinite_reported = 0
 
     # ----- control ----------------------------------------------------------------------------------------
     def request_stop(self) -> None:
@@ -249,6 +250,10 @@ class ControlLoop:
             else:
                 action = self.agent.step(seen.reward, self.tracker.features(int(hand)), seen.mask)
                 command = action_command(self.task, action)
+        if self.agent.nonfinite_q > self._nonfinite_reported:
+            self._nonfinite_reported = self.agent.nonfinite_q
+            log.warning("the learner's values are not finite (NaN or infinite weights): acting at random among "
+                        "the allowed actions; %d such decisions so far", self.agent.nonfinite_q)
         after = await self.device.command(command)
         self.commands_sent += 1
         if action is not None:

@@ -5,10 +5,20 @@
     obs, info = env.reset(seed=0)          # info["action_mask"]: int8, 1 = available
     obs, reward, terminated, truncated, info = env.step(action)
 
-Observations are the feature set's fields in their units (grip width mm, object size mm, hand state -1/0/1;
-no bias: add your own). An action the mask forbids is not carried out: the step costs a tick, earns the
-step reward and sets ``info["invalid_action"]``. The user's gestures pass through the real RollClassifier
-on a virtual 10 Hz clock.
+Observations are the feature set's fields and the ``context`` fields in their units (grip width mm, object
+size mm, hand state -1/0/1, position 0..K, returning 0/1, ticks since the grip changed, clipped; no bias:
+add your own). The action mask is in ``info["action_mask"]`` and from ``action_masks()`` (sb3-contrib's
+MaskablePPO convention). An action the mask forbids is not carried out: with ``invalid_action="penalise"``
+(the default) the step costs a tick, earns the step reward plus ``invalid_penalty`` and sets
+``info["invalid_action"]``; with ``"refuse"`` it raises ValueError.
+
+Rewards: the default task is the product's (a step cost of ``PRODUCT_STEP_REWARD`` per tick, −1 per press,
+0 on completion). Under the seed's rewards (0 per step, 0 on completion, −1 per press: pass
+``spec=TaskSpec()``) idling is optimal — an arm that never leaves the station is never pressed, and every
+path without a press is worth the same 0 — so agents that maximise return learn to stay put
+(MaskablePPO, PPO and DQN all did). A step cost, or ``completion_reward``, gives finishing a value.
+
+The user's gestures pass through the real RollClassifier on a virtual 10 Hz clock.
 """
 
 from __future__ import annotations
@@ -21,7 +31,18 @@ from gymnasium import spaces
 
 from gripdrive.devices.base import CommandRejected
 from gripdrive.episode import EpisodeTracker, action_command
-from gripdrive.learner.features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE
+from gripdrive.learner import PRODUCT_STEP_REWARD
+from gripdrive.learner.features import (
+    CONTEXT_FIELDS,
+    FEATURE_SETS,
+    GRIP_AGE,
+    GRIP_AGE_CAP,
+    GRIP_WIDTH,
+    HAND_STATE,
+    OBJECT_SIZE,
+    POSITION,
+    RETURNING,
+)
 from gripdrive.sensing.base import RollClassifier
 from gripdrive.task import Task, TaskSpec
 
@@ -36,12 +57,19 @@ class GripSelectEnv(gym.Env):
 
     def __init__(self, features: str = "siv", spec: TaskSpec | None = None, profile: UserProfile | None = None,
                  preference: tuple[int, ...] | None = None, backend: str = "pybullet",
-                 tick_s: float = 0.1, render_mode: str | None = None) -> None:
+                 tick_s: float = 0.1, render_mode: str | None = None,
+                 context: tuple[str, ...] = CONTEXT_FIELDS, invalid_action: str = "penalise",
+                 invalid_penalty: float = -1.0) -> None:
         if features not in FEATURE_SETS:
             raise ValueError(f"unknown feature set {features!r}")
-        self.task_spec = spec or TaskSpec()
+        if any(c not in CONTEXT_FIELDS for c in context):
+            raise ValueError(f"context: each of {', '.join(CONTEXT_FIELDS)}")
+        if invalid_action not in ("penalise", "refuse"):
+            raise ValueError("invalid_action: 'penalise' or 'refuse'")
+        self.task_spec = spec or TaskSpec(step_reward=PRODUCT_STEP_REWARD)
         self.task = Task(self.task_spec)
-        self.fields = FEATURE_SETS[features]
+        self.fields = FEATURE_SETS[features] + tuple(context)
+        self.invalid_action, self.invalid_penalty = invalid_action, invalid_penalty
         self.profile = profile or UserProfile()
         self.fixed_preference = preference
         self.tick_s = tick_s
@@ -53,8 +81,9 @@ class GripSelectEnv(gym.Env):
         self.user: SimulatedUser | None = None
         self.tick = 0
         highs = {GRIP_WIDTH: max(self.task_spec.grip_widths_mm), OBJECT_SIZE: max(self.task_spec.object_sizes_mm),
-                 HAND_STATE: 1.0}
-        lows = {GRIP_WIDTH: 0.0, OBJECT_SIZE: 0.0, HAND_STATE: -1.0}
+                 HAND_STATE: 1.0, POSITION: float(self.task_spec.positions), RETURNING: 1.0,
+                 GRIP_AGE: float(GRIP_AGE_CAP)}
+        lows = {GRIP_WIDTH: 0.0, OBJECT_SIZE: 0.0, HAND_STATE: -1.0, POSITION: 0.0, RETURNING: 0.0, GRIP_AGE: 0.0}
         self.observation_space = spaces.Box(np.array([lows[f] for f in self.fields], dtype=np.float32),
                                             np.array([highs[f] for f in self.fields], dtype=np.float32),
                                             dtype=np.float32)
@@ -67,7 +96,12 @@ class GripSelectEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         f = self.tracker.features(self._hand_state)
+        f[GRIP_AGE] = min(f[GRIP_AGE], float(GRIP_AGE_CAP))
         return np.array([f[k] for k in self.fields], dtype=np.float32)
+
+    def action_masks(self) -> np.ndarray:
+        """The actions available now (True = allowed), as sb3-contrib's MaskablePPO asks for them."""
+        return np.array(self.task.mask(self.tracker.state), dtype=bool)
 
     def _info(self, mask: list[bool], **extra: Any) -> dict[str, Any]:
         s = self.tracker.state
@@ -99,6 +133,8 @@ class GripSelectEnv(gym.Env):
         assert self.user is not None, "reset() first"
         action = int(action)
         invalid = not self.task.is_allowed(self.tracker.state, action)
+        if invalid and self.invalid_action == "refuse":
+            raise ValueError(f"action {action} is not available now (see info['action_mask'])")
         self.tick += 1
         if not invalid:
             try:
@@ -111,7 +147,8 @@ class GripSelectEnv(gym.Env):
         seen = self.tracker.observe(state, len(self.user.drain()))
         self._hand_state = int(self.classifier.classify(self.user.latest(), self._now()))
         info = self._info(seen.mask, invalid_action=invalid)
-        return self._obs(), seen.reward, seen.terminal, seen.truncated, info
+        reward = seen.reward + (self.invalid_penalty if invalid else 0.0)
+        return self._obs(), reward, seen.terminal, seen.truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":
@@ -126,4 +163,5 @@ class GripSelectEnv(gym.Env):
 
 
 if ENV_ID not in gym.registry:
-    gym.register(id=ENV_ID, entry_point="sim_devices.gym_env:GripSelectEnv", max_episode_steps=None)
+    gym.register(id=ENV_ID, entry_point="sim_devices.gym_env:GripSelectEnv",
+                 max_episode_steps=TaskSpec().max_steps)
