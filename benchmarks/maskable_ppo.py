@@ -13,6 +13,7 @@ import json
 import time
 
 import gymnasium as gym
+
 import sim_devices.gym_env  # noqa: F401  (registers the env)
 
 

@@ -12,6 +12,7 @@ class EpisodeLike(Protocol):
     presses: int
     reward: float
     outcome: str
+    approaches: int
 
     @property
     def correct(self) -> bool | None: ...
@@ -54,6 +55,11 @@ def summarize(records: Sequence[EpisodeLike], n_blocks: int = 5) -> dict[str, An
         "total_presses": sum(r.presses for r in done),
         "total_reward": round(sum(r.reward for r in done), 6),
         "correct_rate": round(sum(known) / len(known), 4) if known else None,
+        "completion_rate": round(sum(r.outcome == "grasped" for r in done) / len(done), 4) if done else None,
+        "presses_per_approach": (round(sum(r.presses for r in done) / approaches, 4)
+                                 if (approaches := sum(r.approaches for r in done)) else None),
+        # None where the preference is unknown (a real user) or was not met three episodes in a row.
+        "episodes_to_learn": episodes_to_learn([preference_met(r.outcome, r.correct, r.presses) for r in done]),
         "blocks": [],
     }
     for b in blocks(len(done), n_blocks):

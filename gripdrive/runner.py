@@ -67,6 +67,12 @@ def summary_table(summary: dict[str, Any]) -> str:
     lines.append(f"total: {summary['episodes']} episodes, {summary['total_presses']} presses, "
                  f"{summary['total_steps']} steps, {summary['grasped']} grasped, {summary['truncated']} truncated, "
                  f"{summary['aborted']} aborted")
+    learned = summary.get("episodes_to_learn")
+    ppa = summary.get("presses_per_approach")
+    lines.append(f"completed {100 * (summary.get('completion_rate') or 0):.0f} %, "
+                 f"presses per approach {'-' if ppa is None else f'{ppa:.2f}'}, preference met "
+                 + ("(unknown)" if summary.get("correct_rate") is None else
+                    f"by episode {learned}" if learned else "not yet (3 good episodes in a row)"))
     if t:
         lines.append(f"ticks: {t['ticks']}, lateness p99 {t['lateness_ms']['p99']:.2f} ms, "
                      f"work p99 {t['work_ms']['p99']:.2f} ms, overruns {t['overruns']}")
@@ -120,7 +126,8 @@ class Run:
                           "episode": r.episode, "object": r.object_class,
                           "object_size_mm": spec.object_sizes_mm[r.object_class],
                           "preferred_grip": r.preferred_grip, "final_grip": r.final_grip, "correct": r.correct,
-                          "steps": r.steps, "presses": r.presses, "reward": r.reward, "outcome": r.outcome})
+                          "steps": r.steps, "presses": r.presses, "reward": r.reward, "outcome": r.outcome,
+                          "approaches": r.approaches})
             runlog.flush()
             progress.episode(r)
 

@@ -1,6 +1,6 @@
 import gymnasium as gym
-import pytest
 import numpy as np
+import pytest
 from gymnasium.utils.env_checker import check_env
 
 import sim_devices.gym_env  # noqa: F401  (registers the env)

@@ -116,8 +116,8 @@ def later_profile(user_seed: int) -> tuple[tuple[str, Any], ...]:
 
 
 _PRODUCT = {"spec": TaskSpec(step_reward=PRODUCT_STEP_REWARD), "learner": tuple(PRODUCT_LEARNER.items())}
-_SIX_BY_THREE = {"grip_widths_mm": (30.0, 45.0, 60.0, 75.0, 90.0, 105.0), "grip_stroke_mm": 35.0,
-                 "object_sizes_mm": (40.0, 65.0, 95.0)}
+_SIX_BY_THREE = TaskSpec(grip_widths_mm=(30.0, 45.0, 60.0, 75.0, 90.0, 105.0), grip_stroke_mm=35.0,
+                         object_sizes_mm=(40.0, 65.0, 95.0))
 _INSTANT = (("gesture_delay_ticks", (0, 0)),)
 _CLEAN = (("gesture_error_rate", 0.0), ("gesture_flip_rate", 0.0))
 
@@ -130,7 +130,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     # The seed's all-zero reward with γ = 1 gives no reason to finish: the same agents with a completion
     # reward and discounting, to see how much of the wandering that explains.
     "shaped": {"spec": TaskSpec(completion_reward=1.0), "learner": (("gamma", 0.9),)},
-    "6x3": {"spec": TaskSpec(**_SIX_BY_THREE)},
+    "6x3": {"spec": _SIX_BY_THREE},
     # The product learner (gripdrive.learner.product) and the product's step cost.
     "product": _PRODUCT,
     # The gesture's delay x its errors, for the product learner: each alone, and neither.
@@ -138,7 +138,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "product-clean": {**_PRODUCT, "user": _CLEAN},
     "product-instant-clean": {**_PRODUCT, "user": _INSTANT + _CLEAN + (("dropout_rate", 0.0),)},
     # 6 grips x 3 objects with a slow, error-prone user.
-    "product-6x3-slow": {"spec": TaskSpec(**_SIX_BY_THREE, step_reward=PRODUCT_STEP_REWARD),
+    "product-6x3-slow": {"spec": replace(_SIX_BY_THREE, step_reward=PRODUCT_STEP_REWARD),
                          "learner": _PRODUCT["learner"],
                          "user": (("gesture_delay_ticks", (4, 6)), ("press_delay_ticks", (7, 9)),
                                   ("gesture_error_rate", 0.1))},
