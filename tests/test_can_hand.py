@@ -13,7 +13,8 @@ from gripdrive.clock import RealClock
 from gripdrive.control import ControlLoop
 from gripdrive.devices import CommandRejected, DeviceFault, Direction, Fault, GraspState, Lifecycle
 from gripdrive.learner import AgentConfig, SarsaAgent
-from gripdrive.protocol import FaultCode, SimOp
+from gripdrive.devices.base import DeviceError
+from gripdrive.protocol import FaultCode, Kind, Opcode, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
 from sim_devices.user import SimulatedUser, UserProfile
@@ -170,3 +171,22 @@ async def test_bus_off_is_surfaced_as_faults_and_recovered():
         await hand.clear_fault()
         await hand.activate()
         assert (await hand.step(Direction.TOWARD_OBJECT)).position == 1
+
+
+async def test_an_ack_for_another_opcode_is_not_taken_as_the_commands_answer():
+    """firmware_protocol.md §4: an ACK carries the opcode of the command it answers. A device that answers
+    SELECT_GRIP's seq with a HOME ACK has not confirmed the grip: the host must not report it done."""
+    async with hand_and_emulator(ack_timeout_s=0.02, retries=1) as (hand, emu):
+        await hand.connect()
+        await hand.activate()
+        real_send = emu._send
+
+        def wrong_opcode(kind, **values):
+            if kind is Kind.ACK and values.get("opcode") == int(Opcode.SELECT_GRIP):
+                values = {**values, "opcode": int(Opcode.HOME)}
+            real_send(kind, **values)
+
+        emu._send = wrong_opcode
+        with pytest.raises(DeviceError):
+            await hand.select_grip(2)
+        assert hand.stats["ack_wrong_opcode"] >= 1

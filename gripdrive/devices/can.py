@@ -83,6 +83,7 @@ class CanHand(Device):
         self._notifier: can.Notifier | None = None
         self._supervisor: asyncio.Task[None] | None = None
         self._pending: dict[int, asyncio.Future[Frame]] = {}
+        self._pending_opcode: dict[int, Opcode] = {}  # seq -> the opcode its ACK must carry (§4)
         self._seq = 0
         self._view: dict[str, int] | None = None  # newest of STATUS and ACK: position, grip, grasp, faults
         self._acked_seq: int | None = None
@@ -211,6 +212,7 @@ class CanHand(Device):
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[Frame] = loop.create_future()
         self._pending[seq] = fut
+        self._pending_opcode[seq] = opcode
         try:
             for attempt in range(1 + self.retries):
                 if attempt:
@@ -228,6 +230,7 @@ class CanHand(Device):
             raise CommandTimeout(f"{opcode.name}: no ACK from node {self.node} after {1 + self.retries} tries")
         finally:
             self._pending.pop(seq, None)
+            self._pending_opcode.pop(seq, None)
 
     def _send(self, kind: Kind, **values: int) -> None:
         assert self.bus is not None
@@ -266,6 +269,13 @@ class CanHand(Device):
         if frame["replay"]:
             self.stats["ack_replays"] += 1
         if fut is None or fut.done():
+            return
+        if frame["opcode"] != self._pending_opcode.get(frame["seq"]):
+            # §4: an ACK names the command it answers. Another opcode under this seq answers some other
+            # command (a stale or confused device): not this one's confirmation; the retries go on.
+            self.stats["ack_wrong_opcode"] += 1
+            log.warning("node %d: ACK seq %d for %s, expected %s: ignored", self.node, frame["seq"],
+                        _opcode_name(frame["opcode"]), self._pending_opcode[frame["seq"]].name)
             return
         if frame["result"] == Result.OK and self._view is not None:
             # The ACK is sent after the command took effect: it is newer than any STATUS so far.
@@ -379,3 +389,10 @@ class CanHand(Device):
     def _publish(self, extra: Fault = Fault.NONE) -> None:
         """Make the newest state (and any fault) visible to the base class's motion check at once."""
         self._last_state = self._snapshot(extra)
+
+
+def _opcode_name(value: int) -> str:
+    try:
+        return Opcode(value).name
+    except ValueError:
+        return f"opcode {value}"
