@@ -12,8 +12,8 @@ from canharness import hand_and_emulator
 from gripdrive.clock import RealClock
 from gripdrive.control import ControlLoop
 from gripdrive.devices import CommandRejected, DeviceFault, Direction, Fault, GraspState, Lifecycle
-from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.devices.base import DeviceError
+from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import FaultCode, Kind, Opcode, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
