@@ -19,27 +19,18 @@ def test_defaults_are_the_product_learner_and_docs_seed_toml_is_the_seeds():
 
 
 @pytest.mark.parametrize("toml,field", [
-    ("[learner]\nalpha_per_feature = false\nalpha = 0.5\n", "learner"),  # 0.5 x 9 features: diverges
-    ("[task]\ncompletion_reward = nan\n", "task.completion_reward"),
-    ("[task]\npress_reward = -inf\n", "task.press_reward"),
-    ("[task]\nstep_reward = -inf\n", "task.step_reward"),
-    ("[learner]\ncontext = ['position', 'elbow']\n", "learner.context"),
-    ("[learner]\ntile_widths = {nope = 1.0}\n", "learner"),
-])
-def test_settings_that_would_poison_the_learner_are_refused_at_start_up(tmp_path, toml, field):
-    p = tmp_path / "bad.toml"
-    p.write_text(toml)
-    with pytest.raises(ConfigError) as e:
-        load_settings(p)
-    assert str(e.value).startswith(field) and "\n" not in str(e.value)
-
-
-@pytest.mark.parametrize("toml,field", [
     ("[learner]\nalpha = -1\n", "learner.alpha"),
     ("[learner]\nfeatures = 'magic'\n", "learner.features"),
     ("[task]\npositions = 0\n", "task.positions"),
     ("[task]\ngrip_widhts_mm = [1]\n", "task.grip_widhts_mm"),
     ("[user]\npreference = [7, 0]\n", "user.preference"),
+    # Settings that would poison the learner (and then its saved file): refused at start-up.
+    ("[learner]\nalpha_per_feature = false\nalpha = 0.5\n", "learner"),  # 0.5 x 9 features: diverges
+    ("[task]\ncompletion_reward = nan\n", "task.completion_reward"),
+    ("[task]\npress_reward = -inf\n", "task.press_reward"),
+    ("[task]\nstep_reward = -inf\n", "task.step_reward"),
+    ("[learner]\ncontext = ['position', 'elbow']\n", "learner.context"),
+    ("[learner]\ntile_widths = {nope = 1.0}\n", "learner: tile_widths"),
 ])
 def test_bad_values_give_one_line_naming_the_field(tmp_path, toml, field):
     p = tmp_path / "c.toml"
