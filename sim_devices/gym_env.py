@@ -42,6 +42,7 @@ from gripdrive.learner.features import (
     OBJECT_SIZE,
     POSITION,
     RETURNING,
+    clip_field,
 )
 from gripdrive.sensing.base import RollClassifier
 from gripdrive.task import Task, TaskSpec
@@ -96,8 +97,7 @@ class GripSelectEnv(gym.Env):
 
     def _obs(self) -> np.ndarray:
         f = self.tracker.features(self._hand_state)
-        f[GRIP_AGE] = min(f[GRIP_AGE], float(GRIP_AGE_CAP))
-        return np.array([f[k] for k in self.fields], dtype=np.float32)
+        return np.array([clip_field(k, f[k]) for k in self.fields], dtype=np.float32)
 
     def action_masks(self) -> np.ndarray:
         """The actions available now (True = allowed), as sb3-contrib's MaskablePPO asks for them."""

@@ -75,8 +75,11 @@ class FeatureSet:
                 v = float(obs[f])
             except KeyError:
                 raise KeyError(f"observation lacks {f!r}, needed by feature set {self.name!r}") from None
-            lo_hi = FIELD_RANGES.get(f)
-            if lo_hi is not None:
-                v = min(max(v, lo_hi[0]), lo_hi[1])
-            out.append(v / w)
+            out.append(clip_field(f, v) / w)
         return out
+
+
+def clip_field(name: str, value: float) -> float:
+    """``value`` clipped into the field's range (``FIELD_RANGES``), unchanged for fields without one."""
+    lo_hi = FIELD_RANGES.get(name)
+    return value if lo_hi is None else min(max(value, lo_hi[0]), lo_hi[1])
