@@ -63,7 +63,7 @@ class LearnerSettings(_Section):
     temperature: PositiveFloat = 0.1
     trace: Literal["accumulating", "replacing", "true_online"] = PRODUCT_LEARNER["trace"]
     q_learning: bool = False
-    numtilings: int = Field(8, ge=1, le=64)
+    numtilings: int = Field(PRODUCT_LEARNER["numtilings"], ge=1, le=64, description="tilings per tiling group")
     table_size: int = Field(PRODUCT_LEARNER["table_size"], ge=8, le=1 << 20)
     alpha_per_feature: bool = True
     bias: bool = Field(True, description="the seed's bias feature: one always-active weight per action")
@@ -71,6 +71,8 @@ class LearnerSettings(_Section):
                                         description="fields tiled with the feature set's ([] = the seed)")
     tile_widths: dict[str, PositiveFloat] = Field(dict(PRODUCT_LEARNER["tile_widths"]),
                                                   description="tile width per field, in its units")
+    extra_tilings: list[list[str]] = Field([list(g) for g in PRODUCT_LEARNER["extra_tilings"]],
+                                           description="more tilings over subsets of the fields ([] = the seed)")
 
     @model_validator(mode="after")
     def _learnable(self) -> LearnerSettings:
@@ -86,7 +88,8 @@ class LearnerSettings(_Section):
                            temperature=self.temperature, trace=self.trace, q_learning=self.q_learning,
                            numtilings=self.numtilings, table_size=self.table_size,
                            alpha_per_feature=self.alpha_per_feature, bias=self.bias,
-                           tile_widths=dict(self.tile_widths), context=tuple(self.context), seed=seed)
+                           tile_widths=dict(self.tile_widths), context=tuple(self.context),
+                           extra_tilings=tuple(tuple(g) for g in self.extra_tilings), seed=seed)
 
 
 class ClassifierSettings(_Section):

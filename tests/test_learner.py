@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from gripdrive.learner import AgentConfig, SarsaAgent, tiles
+from gripdrive.learner import AgentConfig, SarsaAgent, load, save, tiles
 from gripdrive.learner.tiles import IndexHashTable
 from gripdrive.task import Task, TaskSpec
 
@@ -204,3 +204,28 @@ def test_the_cached_q_of_the_last_action_matches_a_fresh_sum():
         agent.step(rng.choice([0.0, 0.0, -1.0]), obs, [1, 1, 1, 1, 1, 1])
         fresh = float(agent.weights[agent.last_action, agent.last_features].sum())
         assert agent.q_last == pytest.approx(fresh, abs=1e-12)
+
+
+def test_extra_tilings_spread_a_gesture_lesson_across_grips_and_leave_gestureless_agents_alone(tmp_path):
+    from gripdrive.learner import PRODUCT_LEARNER
+
+    siv = SarsaAgent(AgentConfig(n_actions=6, features="siv", **PRODUCT_LEARNER))
+    plain = {k: v for k, v in PRODUCT_LEARNER.items() if k != "extra_tilings"}
+    for features in ("baseline", "nosiv"):  # no gesture in their state: the group does not apply
+        with_group = AgentConfig(n_actions=6, features=features, **PRODUCT_LEARNER)
+        assert with_group.n_active == AgentConfig(n_actions=6, features=features, **plain).n_active == 5
+    assert siv.config.n_active == 2 * 4 + 1
+    out = {"hand_state": -1.0, "position": 2.0, "returning": 0.0, "grip_age": 5.0}
+    toward_object = siv.start({**out, "grip_width_mm": 30.0}, [0, 0, 0, 0, 1, 0])
+    siv.end(-1.0)  # heading out with grip 1 under a thumbs down: pressed
+    other_grip = siv.q_values({**out, "grip_width_mm": 70.0})[toward_object]
+    alone = SarsaAgent(AgentConfig(n_actions=6, features="siv", **plain))
+    alone.start({**out, "grip_width_mm": 30.0}, [0, 0, 0, 0, 1, 0])
+    alone.end(-1.0)
+    only_bias = alone.q_values({**out, "grip_width_mm": 70.0})[toward_object]
+    # alpha 0.5 moves Q(s, a) by half the error: the bias alone carries 1/5 of that to another grip, the
+    # grip-free tilings and the bias 5/9.
+    assert other_grip == pytest.approx(-0.5 * 5 / 9) and only_bias == pytest.approx(-0.5 / 5)
+    save(siv, tmp_path / "p.npz")
+    again = load(tmp_path / "p.npz", expect=siv.config)
+    assert again.q_values({**out, "grip_width_mm": 70.0})[toward_object] == other_grip

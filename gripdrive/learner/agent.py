@@ -29,7 +29,7 @@ from typing import Any, Literal
 import numpy as np
 
 from . import policies
-from .features import FeatureSet
+from .features import DEFAULT_TILE_WIDTHS, FeatureSet
 from .tiles import TileCoder
 
 TraceKind = Literal["accumulating", "replacing", "true_online"]
@@ -55,11 +55,20 @@ class AgentConfig:
     alpha_per_feature: bool = True
     bias: bool = True
     tile_widths: dict[str, float] = field(default_factory=dict)
+    # More tilings over subsets of the fields, next to the one over all of them: each applies when the feature
+    # set has every field it names (so a gesture-only group leaves the baseline and no-SIV agents alone).
+    extra_tilings: tuple[tuple[str, ...], ...] = ()
     context: tuple[str, ...] = ()  # fields tiled with the feature set's (features.CONTEXT_FIELDS); seed: none
     seed: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "context", tuple(self.context))  # a list from a JSON header or TOML
+        object.__setattr__(self, "extra_tilings", tuple(tuple(g) for g in self.extra_tilings))
+        FeatureSet.named(self.features, self.tile_widths, self.bias, tuple(self.context))
+        for g in self.extra_tilings:
+            if not g or not set(g) <= set(DEFAULT_TILE_WIDTHS) or len(set(g)) != len(g):
+                raise ValueError(f"extra_tilings: {list(g)} must name distinct fields of "
+                                 f"{', '.join(DEFAULT_TILE_WIDTHS)}")
         checks = [
             (self.n_actions >= 1, "n_actions must be >= 1"),
             (self.alpha > 0, "alpha must be > 0"),
@@ -80,12 +89,12 @@ class AgentConfig:
         for ok, message in checks:
             if not ok:
                 raise ValueError(message)
-        FeatureSet.named(self.features, self.tile_widths, self.bias, tuple(self.context))
 
     @property
     def n_active(self) -> int:
-        """Active features per state: one tile per tiling, plus the bias."""
-        return self.numtilings + (1 if self.bias else 0)
+        """Active features per state: one tile per tiling of each tiling group, plus the bias."""
+        fs = FeatureSet.named(self.features, self.tile_widths, self.bias, tuple(self.context))
+        return self.numtilings * max(1, len(fs.tiling_groups(self.extra_tilings))) + (1 if self.bias else 0)
 
     @property
     def q_step_size(self) -> float:
@@ -107,6 +116,7 @@ class SarsaAgent:
         self.config = config
         self.features = FeatureSet.named(config.features, config.tile_widths, config.bias, tuple(config.context))
         self.coder = TileCoder(config.numtilings, config.table_size)
+        self._groups = self.features.tiling_groups(config.extra_tilings)
         rows = config.table_size + (1 if config.bias else 0)
         self.weights = np.zeros((config.n_actions, rows), dtype=np.float64)
         self.traces: np.ndarray | None = (
@@ -200,7 +210,7 @@ class SarsaAgent:
                            f"{self.features.name!r}") from None
         x = self._x_cache.get(key)
         if x is None:
-            idx = self.coder.indices(self.features.encode(obs))
+            idx = self.coder.indices(self.features.encode(obs), self._groups)
             x = np.concatenate((idx, self._bias_row)) if self.config.bias else idx
             if len(self._x_cache) >= 4096:
                 self._x_cache.clear()

@@ -67,6 +67,12 @@ class FeatureSet:
                 raise ValueError(f"tile width of {f} must be > 0")
         return cls(name, fields, tuple(float(widths[f]) for f in fields), bias)
 
+    def tiling_groups(self, extra: tuple[tuple[str, ...], ...]) -> tuple[tuple[bool, ...], ...]:
+        """Masks over ``fields`` for the tile coder: all fields, then each extra group this set has every field
+        of. Empty when there is no applicable extra group (one tiling over all fields, the seed's)."""
+        groups = [tuple(f in g for f in self.fields) for g in extra if set(g) <= set(self.fields)]
+        return (tuple(True for _ in self.fields), *groups) if groups else ()
+
     def encode(self, obs: Mapping[str, float]) -> list[float]:
         """The observation in tile widths, in field order; a KeyError names a missing field."""
         out = []

@@ -12,6 +12,10 @@ The seed's agents (``AgentConfig`` defaults) stay exactly as the paper defines t
 * ``epsilon`` 0 — no random actions in front of a user. Exploration comes from the values: Q starts at 0
   and every return under the product's rewards (a step cost, presses) is below 0, so an untried action
   always looks better than a tried one, and is tried.
+* ``extra_tilings`` — next to the tilings over every field, tilings over the gesture and the arm's state
+  without the grip: "thumbs down while heading out" means the same whichever grip is shown, so what one grip
+  teaches the SIV agent reaches the others (the baseline and no-SIV agents have no gesture; the group leaves
+  them alone). ``numtilings`` 4 per group: the fields are small integers, told apart exactly by any tiling.
 * ``table_size`` 4096 — the context multiplies the states; 512 would overflow into hashed collisions.
 
 With it goes a task reward, ``PRODUCT_STEP_REWARD`` per tick (``gripdrive.task.TaskSpec.step_reward``):
@@ -23,7 +27,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .features import CONTEXT_FIELDS, GRIP_AGE
+from .features import CONTEXT_FIELDS, GRIP_AGE, HAND_STATE, POSITION, RETURNING
 
 PRODUCT_STEP_REWARD = -0.1
 
@@ -34,4 +38,6 @@ PRODUCT_LEARNER: dict[str, Any] = {
     "epsilon": 0.0,
     "table_size": 4096,
     "tile_widths": {GRIP_AGE: 2.0},
+    "numtilings": 4,
+    "extra_tilings": ((HAND_STATE, POSITION, RETURNING, GRIP_AGE),),
 }

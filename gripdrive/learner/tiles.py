@@ -90,6 +90,22 @@ def _tiles_quantised(iht: IndexHashTable, numtilings: int, qfloats: Sequence[int
     return out
 
 
+_LEFT_OUT = -(1 << 40)
+
+
+def _group_tiles(iht: IndexHashTable, numtilings: int, group: int, qfloats: Sequence[int],
+                 keep: Sequence[bool]) -> list[int | None]:
+    out: list[int | None] = []
+    for tiling in range(numtilings):
+        coords = [group * numtilings + tiling]
+        b = tiling
+        for q, k in zip(qfloats, keep, strict=True):
+            coords.append((q + b) // numtilings if k else _LEFT_OUT)
+            b += tiling * 2
+        out.append(iht.index(tuple(coords)))
+    return out
+
+
 class TileCoder:
     """Tile coder over a fixed number of floats; returns indices as a numpy array, memoised."""
 
@@ -105,13 +121,17 @@ class TileCoder:
     def size(self) -> int:
         return self.iht.size
 
-    def indices(self, floats: Sequence[float]) -> np.ndarray:
+    def indices(self, floats: Sequence[float], groups: Sequence[Sequence[bool]] = ()) -> np.ndarray:
         n = self.numtilings
         key = tuple([math.floor(f * n) for f in floats])
         found = self._cache.get(key)
         if found is not None:
             return found
-        idx = np.array(_tiles_quantised(self.iht, n, key), dtype=np.intp)
+        if groups:
+            idx = np.array([i for g, keep in enumerate(groups)
+                            for i in _group_tiles(self.iht, n, g, key, keep)], dtype=np.intp)
+        else:
+            idx = np.array(_tiles_quantised(self.iht, n, key), dtype=np.intp)
         if not self.iht.full():
             # Overflow indices are hashed, also stable, but keep the cache to assigned entries only.
             if len(self._cache) >= self._cache_limit:
