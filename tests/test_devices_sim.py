@@ -41,6 +41,9 @@ async def test_latched_fault_refuses_motion_until_cleared(device):
     assert (await device.read_state()).position == 0, "no motion with a fault latched"
     await device.stop()  # stop is always allowed
     await device.clear_fault()
+    with pytest.raises(NotActiveError):  # clearing returns the device to INACTIVE, as a CAN hand does
+        await device.step(Direction.TOWARD_OBJECT)
+    await device.activate()
     state = await device.step(Direction.TOWARD_OBJECT)
     assert state.position == 1
 

@@ -257,10 +257,14 @@ class Device(ABC):
         return await self.command(Command(CommandKind.STOP))
 
     async def clear_fault(self) -> DeviceState:
+        """Clear latched faults. The device is INACTIVE afterwards: ``activate()`` again before any motion
+        (ros2_control's error path; a CAN hand returns to PRE_OPERATIONAL, firmware_protocol.md §5).
+        Raises DeviceFault if a fault stays latched, DeviceLost, CommandTimeout."""
         self._require(Lifecycle.INACTIVE, Lifecycle.ACTIVE)
         self._last_state = await self._bounded(self._clear_fault(), "clear_fault")
         if self._last_state.faulted:
             raise DeviceFault(self._last_state.faults, f"fault not cleared: {self._last_state.faults!r}")
+        self.lifecycle = Lifecycle.INACTIVE
         return self._last_state
 
     async def command(self, command: Command) -> DeviceState:

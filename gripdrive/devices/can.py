@@ -59,6 +59,9 @@ from .canbus import is_bus_off, open_bus
 
 log = logging.getLogger(__name__)
 
+SEND_TIMEOUT_S = 0.05
+TX_FAILURES_FOR_BUS_OFF = 3
+
 OPCODES = {CommandKind.SELECT_GRIP: Opcode.SELECT_GRIP, CommandKind.STEP: Opcode.STEP,
            CommandKind.GRASP: Opcode.GRASP, CommandKind.RELEASE: Opcode.RELEASE, CommandKind.STOP: Opcode.STOP,
            CommandKind.HOME: Opcode.HOME}
@@ -85,6 +88,10 @@ class CanHand(Device):
         self._pending: dict[int, asyncio.Future[Frame]] = {}
         self._pending_opcode: dict[int, Opcode] = {}  # seq -> the opcode its ACK must carry (§4)
         self._seq = 0
+        self._seq_adoptable = True  # until the first STATUS or our first command
+        self._status_seen = asyncio.Event()
+        self._heartbeat_after_doubt = asyncio.Event()  # cleared when a restart is suspected
+        self._tx_failures = 0  # consecutive failed transmissions
         self._view: dict[str, int] | None = None  # newest of STATUS and ACK: position, grip, grasp, faults
         self._acked_seq: int | None = None
         self._version: Frame | None = None
@@ -123,6 +130,10 @@ class CanHand(Device):
             raise DeviceLost(f"no heartbeat from node {self.node} on {self.channel}") from None
         while self._node_state is NodeState.BOOT:  # a hand in BOOT ignores commands: wait (bounded by connect)
             await asyncio.sleep(0.01)
+        try:  # a powered hand remembers its last seq: adopt it before the first command (§6), else STALE
+            await asyncio.wait_for(self._status_seen.wait(), self.connect_timeout_s / 2)
+        except TimeoutError:
+            raise DeviceLost(f"no STATUS from node {self.node} on {self.channel}") from None
         self._version_wanted = True  # until the ACK: the hand sends the VERSION frame before it
         try:
             await self._send_command(Opcode.REQUEST_VERSION)
@@ -146,6 +157,12 @@ class CanHand(Device):
                                               f"settings say {self.spec.n_grips} and {self.spec.positions}")
 
     async def _activate(self) -> None:
+        try:
+            await asyncio.wait_for(self._heartbeat_after_doubt.wait(), self.heartbeat_timeout_s)
+        except TimeoutError:
+            raise DeviceLost(f"node {self.node}: no heartbeat to confirm its boot count") from None
+        if self._reset_pending:
+            raise DeviceFault(Fault.COMM_LOST, f"node {self.node} restarted: clear the fault first")
         await self._expect_ok(Opcode.ACTIVATE)
 
     async def _deactivate(self) -> None:
@@ -200,21 +217,33 @@ class CanHand(Device):
         if result is Result.FAULT_LATCHED:
             raise DeviceFault(self._snapshot().faults or Fault.INTERNAL, f"{opcode.name}: hand has a fault latched")
         if result is Result.NOT_OPERATIONAL:
-            if self.lifecycle is Lifecycle.ACTIVE:  # we had activated it: it must have restarted
-                self._on_device_reset("not operational any more")
+            # Not a restart (§7: only a changed boot count or an unasked VERSION says that): the hand is in
+            # PRE_OPERATIONAL, so our lifecycle follows it and the caller must activate again.
+            if self.lifecycle is Lifecycle.ACTIVE:
+                log.warning("node %d answered NOT_OPERATIONAL to %s: inactive until activated", self.node,
+                            opcode.name)
+                self.lifecycle = Lifecycle.INACTIVE
+                # It may have restarted with its first frames rejected by the counter rule (§3): activate
+                # only after a heartbeat heard from now on has shown its boot count.
+                self._heartbeat_after_doubt.clear()
             raise NotActiveError(f"{opcode.name}: hand is not operational")
         raise CommandRejected(f"{opcode.name}: {result.name.lower()}")
 
     async def _send_command(self, opcode: Opcode, arg: int = 0) -> Frame:
-        """Send with retries under one sequence number; the final ACK (raises CommandTimeout)."""
+        """Send with retries under one sequence number; the final ACK (raises CommandTimeout, DeviceLost if
+        the hand restarts meanwhile)."""
+        self._seq_adoptable = False  # from our first command on, the numbering is ours: never re-adopted
         self._seq = (self._seq + 1) & 0xFF
         seq = self._seq
+        boots = self.stats["reboots"]
         loop = asyncio.get_running_loop()
         fut: asyncio.Future[Frame] = loop.create_future()
         self._pending[seq] = fut
         self._pending_opcode[seq] = opcode
         try:
             for attempt in range(1 + self.retries):
+                if self.stats["reboots"] != boots:  # its seq means nothing to the restarted hand
+                    raise DeviceLost(f"{opcode.name}: node {self.node} restarted before it answered")
                 if attempt:
                     self.stats["retries"] += 1
                 self._send(Kind.COMMAND, seq=seq, opcode=int(opcode), arg=arg)
@@ -236,13 +265,20 @@ class CanHand(Device):
         assert self.bus is not None
         can_id, data = self.encoder.encode(kind, **values)
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False), timeout=0.01)
+            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False),
+                          timeout=SEND_TIMEOUT_S)
             self.stats[f"tx_{kind.value}"] += 1
+            self._tx_failures = 0
         except can.CanError as e:
+            # One failure is not a bus-off: pyserial (slcan) raises a write timeout after a write that
+            # completed late, and a lost COMMAND is retried, a lost HOST_HEARTBEAT covered by the next. Only
+            # failures in a row (≥ ~100 ms of nothing sent) mean the host cannot transmit.
             self.stats["tx_errors"] += 1
-            log.warning("send failed: %s", e)
-            self._host_faults |= Fault.BUS_OFF
-            self._publish()
+            self._tx_failures += 1
+            log.warning("send failed (%d in a row): %s", self._tx_failures, e)
+            if self._tx_failures >= TX_FAILURES_FOR_BUS_OFF:
+                self._host_faults |= Fault.BUS_OFF
+                self._publish()
 
     # ----- receive --------------------------------------------------------------------------------------------
     def _on_message(self, msg: can.Message) -> None:
@@ -288,8 +324,12 @@ class CanHand(Device):
         fut.set_result(frame)
 
     def _on_status(self, frame: Frame) -> None:
-        if self._seq == 0 and frame["last_seq"]:
-            self._seq = frame["last_seq"]  # a new host continues the hand's numbering: no false duplicates
+        if self._seq_adoptable:
+            # A host that starts afresh continues from STATUS.last_seq (§6), once, before its first command;
+            # later STATUS frames (one may be in flight across a 255 -> 0 wrap) never move our numbering.
+            self._seq = frame["last_seq"]
+            self._seq_adoptable = False
+            self._status_seen.set()
         acked = self._acked_seq
         if acked is not None and 0 < ((acked - frame["last_seq"]) & 0xFF) < 128:
             return  # sent before our last command took effect: everything in it is older than that ACK
@@ -310,6 +350,7 @@ class CanHand(Device):
         if self._button_count is None:
             self._button_count = frame["button_count"]  # the baseline: presses before we listened are old
         self._last_heartbeat = now
+        self._heartbeat_after_doubt.set()
         self._node_state = NodeState(frame["state"])
         if self._lost:
             log.info("node %d heartbeat back", self.node)
@@ -337,7 +378,8 @@ class CanHand(Device):
         self._button_count = None
         self._boot_count = None  # adopt the new boot count from the next heartbeat
         self.decoder.forget()  # its alive counters restarted at 0
-        self._seq = 0
+        self._seq = 0  # after boot any seq is new and last_seq is 0 (§5, §6)
+        self._seq_adoptable = True
         if self.lifecycle is Lifecycle.ACTIVE:
             self.lifecycle = Lifecycle.INACTIVE
         self._publish()
