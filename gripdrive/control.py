@@ -207,13 +207,13 @@ class ControlLoop:
     async def tick(self, now: float) -> None:
         self.tick_index += 1
         if self._recovering_since is not None:
-            await self._try_recover(now)
+            await self._try_recover()
             return
         try:
             await self._tick(now)
         except DeviceError as e:
             log.warning("device error in tick %d: %s; stopping and recovering", self.tick_index, e)
-            await self._enter_recovery(now)
+            await self._enter_recovery()
 
     async def _tick(self, now: float) -> None:
         state = await self.device.read_state()
@@ -280,7 +280,7 @@ class ControlLoop:
             self.on_episode(record)
 
     # ----- recovery ---------------------------------------------------------------------------------------
-    async def _enter_recovery(self, now: float) -> None:
+    async def _enter_recovery(self) -> None:
         try:
             await self.device.stop()
         except DeviceError as e:
@@ -288,11 +288,14 @@ class ControlLoop:
         if self._in_episode:
             self.agent.abandon()
             self._finish_episode("aborted")
-        self._recovering_since = now
+        # The hand recovers in real time, whatever the loop's clock (virtual under --fast): the window is
+        # measured on the monotonic clock, or a fast run would give up in a fraction of a second.
+        self._recovering_since = time.monotonic()
 
-    async def _try_recover(self, now: float) -> None:
+    async def _try_recover(self) -> None:
         assert self._recovering_since is not None
-        if now - self._recovering_since > self.recover_s:
+        waited = time.monotonic() - self._recovering_since
+        if waited > self.recover_s:
             raise DeviceError(f"device did not recover within {self.recover_s:.1f} s")
         try:
             state = await self.device.read_state()
@@ -304,5 +307,5 @@ class ControlLoop:
         except DeviceError as e:
             log.debug("still recovering: %s", e)
             return
-        log.info("device recovered after %.2f s", now - self._recovering_since)
+        log.info("device recovered after %.2f s", waited)
         self._recovering_since = None

@@ -171,6 +171,28 @@ async def test_a_lost_device_is_stopped_and_recovered(tmp_path):
     assert len(records) == 4
 
 
+async def test_recovery_waits_in_real_time_even_on_a_virtual_clock(tmp_path):
+    """--fast runs on a virtual clock; a hand that needs 0.3 s of real time to come back must get it."""
+    import time
+
+    loop, device, _, _ = build(tmp_path, recover_s=2.0)  # VirtualClock: ticks take no real time
+    orig = device.read_state
+    down_until = [None]
+    n = [0]
+
+    async def slow_to_return():
+        n[0] += 1
+        if n[0] == 20:
+            down_until[0] = time.monotonic() + 0.3
+        if down_until[0] is not None and time.monotonic() < down_until[0]:
+            raise DeviceError("link down")
+        return await orig()
+
+    device.read_state = slow_to_return
+    records = await loop.run(3)
+    assert len(records) == 3 and [r.outcome for r in records].count("aborted") == 1
+
+
 def run_cli(*args, timeout=120):
     return subprocess.run([sys.executable, "-m", "gripdrive", *args], capture_output=True, text=True,
                           timeout=timeout)
