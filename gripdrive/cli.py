@@ -76,6 +76,9 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--emulate", action="store_true",
                    help="with --device can: run the emulated hand in this process on the same bus (try the CAN "
                         "path without hardware, e.g. --interface virtual)")
+    p.add_argument("--test-port", action="store_true",
+                   help="with --device can: the hand on the bus is an emulator (gripdrive sim-hand); drive its test "
+                        "port (objects, the simulated user's presses). Implied by --emulate")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (repeatable)")
     p.set_defaults(func=cmd_run)
 
@@ -109,8 +112,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     settings = load_settings(args.config, run_overrides(args))
     if args.fast and (args.sensor != "sim" or args.user == "real"):
         raise UsageError("--fast needs the simulated user and sensor: a person and a real sensor run in real time")
-    if args.emulate and args.device != "can":
-        raise UsageError("--emulate needs --device can")
+    if (args.emulate or args.test_port) and args.device != "can":
+        raise UsageError(f"--{'emulate' if args.emulate else 'test-port'} needs --device can")
+    if args.device == "can" and args.user == "sim" and not (args.emulate or args.test_port):
+        # The simulated user's presses and objects go through an emulator's test port (SIM frames), which a
+        # real hand ignores (firmware_protocol.md §9): its presses would be lost without a word.
+        raise UsageError("--device can with the simulated user needs an emulated hand: add --emulate (one in this "
+                         "process) or --test-port (gripdrive sim-hand on the bus); a real hand: --user real")
     if args.load is not None and not args.load.exists():
         raise UsageError(f"--load {args.load}: no such file")
     from .runner import Run

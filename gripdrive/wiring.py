@@ -70,6 +70,10 @@ async def _build_for_a_person(settings: Settings, args: argparse.Namespace, task
     return device, sensor, CombinedFeedback(*presses), PlacedObjects(task.spec.n_objects, args.seed, place), []
 
 
+def _person_places(object_class: int) -> None:
+    """Nothing to send to a real hand: the person places the object (the run's log names it)."""
+
+
 class PlacedObjects(FixedObjects):
     """A seeded object order, put on the (simulated or emulated) table; the person's preference is unknown."""
 
@@ -122,7 +126,9 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
     hand = CanHand.from_settings(settings.can, spec)
     await hand.connect()
     stack.push_async_callback(hand.close)
-    return hand, hand.sim_place_object
+    if args.emulate or args.test_port:
+        return hand, hand.sim_place_object
+    return hand, _person_places  # a real hand: the person puts the object in front of it
 
 
 async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: AsyncExitStack  # type: ignore[no-untyped-def]

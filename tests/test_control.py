@@ -215,6 +215,9 @@ def test_cli_fast_run_exits_0_with_a_json_summary(tmp_path):
     (["run", "--device", "toaster"], "--device"),
     (["run", "--fast", "--realtime"], "--realtime"),
     (["run", "--bogus"], "--bogus"),
+    # Simulated presses would go to a real hand's ignored test port: refused, not lost.
+    (["run", "--device", "can", "--interface", "virtual", "--channel", "x"], "--emulate"),
+    (["run", "--device", "sim", "--test-port"], "--test-port"),
 ])
 def test_bad_flags_exit_2_with_one_line(args, needle):
     out = run_cli(*args)

@@ -90,7 +90,7 @@ async def test_an_episode_over_vcan_between_two_processes(emulator):
 def test_gripdrive_run_over_vcan_from_the_command_line(emulator):
     """The user's command: the learner in one process, the emulated hand in another, over the kernel bus."""
     out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "--interface", "socketcan",
-                          "--channel", CHANNEL, "--fast", "--episodes", "1", "--json"], cwd=ROOT,
+                          "--channel", CHANNEL, "--test-port", "--fast", "--episodes", "1", "--json"], cwd=ROOT,
                          capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     import json
