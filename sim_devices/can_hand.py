@@ -68,9 +68,15 @@ class LinkFaults:
     delay_s: tuple[float, float] = (0.03, 0.12)
 
 
+def _next_slot(deadline: float, period: float, now: float) -> float:
+    """The first deadline on the grid ``deadline + k * period`` that is after ``now``."""
+    missed = int((now - deadline) // period)
+    return deadline + (missed + 1) * period
+
+
 class FirmwareEmulator:
     def __init__(self, bus: can.BusABC, node: int = 1, spec: TaskSpec | None = None, arm: str = "kinematic",
-                 seed: int = 0, status_hz: float = 20.0, heartbeat_hz: float = 10.0, watchdog_s: float = 0.28,
+                 seed: int = 0, status_hz: float = 20.0, heartbeat_hz: float = 10.0, watchdog_s: float = 0.25,
                  boot_s: float = 0.05) -> None:
         self.bus, self.node = bus, node
         self.spec = spec or TaskSpec()
@@ -86,6 +92,7 @@ class FirmwareEmulator:
         self.fault_log: list[tuple[float, FaultCode]] = []  # (time, code) of every latched fault
         self._silent_until = 0.0
         self._heartbeat_off_until = 0.0
+        self._next_heartbeat = self._next_status = 0.0
         self._button_count = 0
         self._tasks: list[asyncio.Task[None]] = []
         self._notifier: can.Notifier | None = None
@@ -107,6 +114,9 @@ class FirmwareEmulator:
     def reboot(self) -> None:
         self.boot_count = (self.boot_count + 1) & 0xFF
         self._boot()
+        now = time.monotonic()
+        self._send_heartbeat(now)  # the BOOT-state heartbeat a booting hand sends first (§5)
+        self._next_heartbeat = now + self.heartbeat_period
 
     @property
     def faults(self) -> Fault:
@@ -143,26 +153,43 @@ class FirmwareEmulator:
             await self.stop()
 
     async def _periodic(self) -> None:
-        next_status = next_heartbeat = time.monotonic()
+        """HEARTBEAT, STATUS, the end of BOOT and the watchdog, each on its own absolute deadline.
+
+        Deadlines advance by whole periods from the first one (no drift: "now + period" loses the wake-up
+        lateness every time); a period missed under load is skipped, not sent as a burst. The task sleeps to
+        the earliest deadline instead of polling, so the watchdog fires as soon as the loop can run.
+        """
+        self._next_status = self._next_heartbeat = time.monotonic()
         while True:
             now = time.monotonic()
             if self.state is NodeState.BOOT and now - self.booted_at >= self.boot_s:
                 self.state = NodeState.PRE_OPERATIONAL
                 self._send_version()
-            if self.state is NodeState.OPERATIONAL and now - self.last_host_frame > self.watchdog_s:
+            if self.state is NodeState.OPERATIONAL and now - self.last_host_frame >= self.watchdog_s:
                 log.info("watchdog: no host frame for %.0f ms; stopping", 1e3 * (now - self.last_host_frame))
                 self.hand.arm.stop()
                 self.latch(FaultCode.WATCHDOG, int(1e3 * (now - self.last_host_frame)))
-            if now >= next_heartbeat:
-                next_heartbeat = now + self.heartbeat_period
-                if now >= self._heartbeat_off_until:
-                    uptime = int((now - self.booted_at) * 10) & 0xFFFF
-                    self._send(Kind.HEARTBEAT, state=int(self.state), boot_count=self.boot_count, uptime=uptime,
-                               button_count=self._button_count)
-            if now >= next_status and self.state is not NodeState.BOOT:
-                next_status = now + self.status_period
+            if now >= self._next_heartbeat:
+                self._next_heartbeat = _next_slot(self._next_heartbeat, self.heartbeat_period, now)
+                self._send_heartbeat(now)
+            if now >= self._next_status and self.state is not NodeState.BOOT:
+                self._next_status = _next_slot(self._next_status, self.status_period, now)
                 self._send_status()
-            await asyncio.sleep(0.005)
+            wake = min(self._next_heartbeat, self._next_status)
+            if self.state is NodeState.OPERATIONAL:
+                wake = min(wake, self.last_host_frame + self.watchdog_s)
+            if self.state is NodeState.BOOT:
+                wake = min(wake, self.booted_at + self.boot_s)
+            # A host frame arriving meanwhile moves the watchdog deadline later, never earlier: waking at the
+            # old one is only a wasted check. Cap the sleep so a new deadline (a reboot) is noticed soon.
+            delay = min(max(0.0, wake - time.monotonic()), 0.02)
+            await asyncio.sleep(delay)
+
+    def _send_heartbeat(self, now: float) -> None:
+        if now >= self._heartbeat_off_until:
+            uptime = int((now - self.booted_at) * 10) & 0xFFFF
+            self._send(Kind.HEARTBEAT, state=int(self.state), boot_count=self.boot_count, uptime=uptime,
+                       button_count=self._button_count)
 
     # ----- transmit -------------------------------------------------------------------------------------------
     def _send(self, kind: Kind, **values: int) -> None:
