@@ -52,7 +52,7 @@ def summarize(records: Sequence[EpisodeLike], n_blocks: int = 5) -> dict[str, An
         "grasped": sum(r.outcome == "grasped" for r in done),
         "truncated": sum(r.outcome == "truncated" for r in done),
         "total_steps": sum(r.steps for r in done),
-        "total_presses": sum(r.presses for r in done),
+        "total_presses": sum(r.presses for r in records),  # a press in an aborted episode was still a press
         "total_reward": round(sum(r.reward for r in done), 6),
         "correct_rate": round(sum(known) / len(known), 4) if known else None,
         "completion_rate": round(sum(r.outcome == "grasped" for r in done) / len(done), 4) if done else None,

@@ -267,3 +267,12 @@ def test_a_summary_of_no_episodes_is_empty_not_an_error():
 
     s = summarize([])
     assert s["episodes"] == 0 and s["blocks"] == [] and s["correct_rate"] is None
+
+
+def test_presses_in_an_aborted_episode_count_in_the_total():
+    from gripdrive.control import EpisodeRecord
+    from gripdrive.metrics import summarize
+
+    records = [EpisodeRecord(0, 0, 1, 1, 6, 0, 0.0, "grasped", 1), EpisodeRecord(1, 0, 1, 1, 9, 2, -2.0, "aborted", 1)]
+    s = summarize(records)
+    assert s["total_presses"] == 2 and s["aborted"] == 1 and s["total_steps"] == 6
