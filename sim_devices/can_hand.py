@@ -77,7 +77,7 @@ def _next_slot(deadline: float, period: float, now: float) -> float:
 class FirmwareEmulator:
     def __init__(self, bus: can.BusABC, node: int = 1, spec: TaskSpec | None = None, arm: str = "kinematic",
                  seed: int = 0, status_hz: float = 20.0, heartbeat_hz: float = 10.0, watchdog_s: float = 0.25,
-                 boot_s: float = 0.05) -> None:
+                 boot_s: float = 0.5) -> None:
         self.bus, self.node = bus, node
         self.spec = spec or TaskSpec()
         self.hand = SimHand(self.spec, make_arm(self.spec, arm, seed))

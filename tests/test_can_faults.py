@@ -188,3 +188,29 @@ async def test_clearing_a_fault_leaves_the_hand_inactive_until_activated():
         assert hand.lifecycle is Lifecycle.INACTIVE
         await hand.activate()
         assert (await hand.select_grip(1)).grip == 1
+
+
+async def test_a_stale_answer_is_not_success_and_the_host_resynchronises_from_status():
+    from gripdrive.devices import CommandRejected
+
+    async with hand_and_emulator() as (hand, emu):
+        await hand.connect()
+        await hand.activate()
+        emu.last_seq = (hand._seq + 20) & 0xFF  # the hand is ahead (another host drove it meanwhile)
+        before = len(emu.applied)
+        with pytest.raises(CommandRejected, match="stale"):
+            await hand.select_grip(2)
+        assert len(emu.applied) == before, "not applied, and not reported done"
+        assert (await hand.select_grip(3)).grip == 3
+        assert emu.applied[-1][1:] == (int(Opcode.SELECT_GRIP), 3)
+
+
+async def test_a_device_frame_cannot_set_the_hosts_comm_lost():
+    async with hand_and_emulator() as (hand, emu):
+        await hand.connect()
+        enc, dec = Encoder(1), Decoder(1, "host")
+        can_id, data = enc.encode(Kind.STATUS, state=1, position=0, grip=0, motion=0, grasp=0,
+                                  faults=int(Fault.COMM_LOST), last_seq=hand._seq)
+        hand._on_status(dec.decode(can_id, data))
+        hand._publish()
+        assert not hand.last_state.faults & Fault.COMM_LOST

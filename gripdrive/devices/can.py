@@ -227,11 +227,20 @@ class CanHand(Device):
                 # only after a heartbeat heard from now on has shown its boot count.
                 self._heartbeat_after_doubt.clear()
             raise NotActiveError(f"{opcode.name}: hand is not operational")
+        if result is Result.STALE:
+            # Our numbering is behind the hand's (§6): not applied. Take last_seq from the next STATUS before
+            # the next command, so it is not refused again.
+            self.stats["stale"] += 1
+            self._seq_adoptable = True
+            self._status_seen.clear()
         raise CommandRejected(f"{opcode.name}: {result.name.lower()}")
 
     async def _send_command(self, opcode: Opcode, arg: int = 0) -> Frame:
         """Send with retries under one sequence number; the final ACK (raises CommandTimeout, DeviceLost if
         the hand restarts meanwhile)."""
+        if self._seq_adoptable and not self._status_seen.is_set() and self.lifecycle is not Lifecycle.UNCONFIGURED:
+            with contextlib.suppress(TimeoutError):  # resynchronising after STALE: one STATUS period or two
+                await asyncio.wait_for(self._status_seen.wait(), 0.25)
         self._seq_adoptable = False  # from our first command on, the numbering is ours: never re-adopted
         self._seq = (self._seq + 1) & 0xFF
         seq = self._seq
@@ -420,7 +429,8 @@ class CanHand(Device):
     # ----- state ----------------------------------------------------------------------------------------------
     def _snapshot(self, extra: Fault = Fault.NONE) -> DeviceState:
         s = self._view
-        device_faults = Fault(s["faults"]) if s is not None else Fault.NONE
+        # Bit 4 (COMM_LOST) is the host's own verdict and never sent (§4): a device frame cannot set or clear it.
+        device_faults = Fault(s["faults"]) & ~Fault.COMM_LOST if s is not None else Fault.NONE
         faults = device_faults | self._host_faults | extra
         if s is None:
             return DeviceState(faults=faults)

@@ -10,7 +10,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .schema import COUNTER_BITS, CRC_BYTE, DLC, FROM_HOST, LAYOUT, Kind, frame_id
+from .schema import COUNTER_BITS, CRC_BYTE, DLC, FROM_HOST, LAYOUT, PROTOCOL_VERSION, Kind, frame_id
 
 SHIPPED = Path(__file__).with_name("gripdrive.dbc")
 
@@ -20,7 +20,8 @@ def _signal(name: str, start: int, length: int, signed: bool, lo: int, hi: int, 
 
 
 def dbc_text(node: int = 1) -> str:
-    lines = ['VERSION "gripdrive protocol 1.0"', "", "NS_ :", "", "BS_:", "", "BU_: HOST HAND", ""]
+    version = f"{PROTOCOL_VERSION[0]}.{PROTOCOL_VERSION[1]}"
+    lines = [f'VERSION "gripdrive protocol {version}"', "", "NS_ :", "", "BS_:", "", "BU_: HOST HAND", ""]
     values: list[str] = []
     comments: list[str] = []
     for kind in Kind:

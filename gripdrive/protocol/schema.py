@@ -10,7 +10,7 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass
 
-PROTOCOL_VERSION = (1, 0)
+PROTOCOL_VERSION = (1, 1)
 DLC = 8
 COUNTER_BITS = (0, 4)  # start bit, length
 CRC_BYTE = 7
