@@ -1,0 +1,206 @@
+"""The CAN host against the emulated firmware in another process, over SLCAN on a pseudo-terminal pair — the
+transport an independent implementation was tried on; no kernel CAN needed. Everything on the wire is
+decoded by the link, so "a command the host reports as done is one the hand applied" is checked against
+the frames themselves (firmware_protocol.md 1.1)."""
+
+import asyncio
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from slcan_link import SlcanLink
+
+from gripdrive.clock import RealClock
+from gripdrive.control import ControlLoop
+from gripdrive.devices import DeviceError, Fault
+from gripdrive.devices.can import CanHand
+from gripdrive.learner import AgentConfig, SarsaAgent
+from gripdrive.protocol import Decoder, FaultCode, Kind, Opcode, Result, SimOp
+from gripdrive.sensing import RollClassifier
+from gripdrive.task import Task, TaskSpec
+from sim_devices.user import SimulatedUser, UserProfile
+from sim_devices.world import SimEpisodes, UserWatches
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def link():
+    link = SlcanLink()
+    proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "sim-hand", "--interface", "slcan", "--channel",
+                             link.b, "--arm", "kinematic"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        end = time.monotonic() + 30
+        while not any(d == "b>a" for d, _, _ in link.frames):  # the hand's first heartbeat
+            assert proc.poll() is None, proc.stderr.read()
+            assert time.monotonic() < end, "sim-hand did not start"
+            time.sleep(0.05)
+        yield link
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        link.close()
+
+
+def wire(link):
+    """(commands sent, ACKs received) decoded from the wire: [(seq, opcode)], [(seq, opcode, result, replay)]."""
+    host_side, device_side = Decoder(1, "device"), Decoder(1, "host")
+    commands, acks = [], []
+    for direction, can_id, data in list(link.frames):
+        dec = host_side if direction == "a>b" else device_side
+        try:
+            f = dec.decode(can_id, data)
+        except Exception:  # noqa: BLE001  (a rejected frame is the receiver's business, not the record's)
+            continue
+        if f is not None and f.kind is Kind.COMMAND:
+            commands.append((f["seq"], Opcode(f["opcode"])))
+        elif f is not None and f.kind is Kind.ACK:
+            acks.append((f["seq"], Opcode(f["opcode"]), Result(f["result"]), f["replay"]))
+    return commands, acks
+
+
+def applied(link, seq, opcode):
+    return any(a[:3] == (seq, opcode, Result.OK) for a in wire(link)[1])
+
+
+async def done(hand, link, call):
+    """Run a hand method; check that what it reports done, the hand ACKed OK for that seq and opcode."""
+    state = await call
+    seq = hand._seq
+    opcode = next(op for s, op in reversed(wire(link)[0]) if s == seq)
+    assert applied(link, seq, opcode), f"reported done, but no OK ACK for seq {seq} {opcode.name} on the wire"
+    return state
+
+
+async def test_an_approach_over_slcan_each_done_command_acked_on_the_wire(link):
+    hand = CanHand(TaskSpec(), interface="slcan", channel=link.a)
+    try:
+        await hand.connect()
+        await hand.activate()
+        hand.sim_place_object(1)
+        await asyncio.sleep(0.05)
+        await done(hand, link, hand.select_grip(3))
+        for _ in range(5):
+            state = await done(hand, link, hand.step(1))
+        assert state.position == 5
+    finally:
+        await hand.close()
+
+
+async def test_fault_and_recovery_over_slcan_stop_clear_activate_home_and_no_stale(link):
+    spec = TaskSpec()
+    hand = CanHand(spec, interface="slcan", channel=link.a)
+    clock = RealClock()
+    user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
+    loop = ControlLoop(hand, SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2)), Task(spec), user, user,
+                       RollClassifier(), clock, SimEpisodes(hand.sim_place_object, user, spec.n_objects, seed=3),
+                       rate_hz=50.0, observers=[UserWatches(user)])
+    n = [0]
+    orig = loop.tick
+
+    async def tick(now):
+        n[0] += 1
+        if n[0] == 10:
+            hand.sim(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+            end = time.monotonic() + 2
+            while not hand.last_state.faulted and time.monotonic() < end:
+                await asyncio.sleep(0.005)
+        await orig(now)
+
+    loop.tick = tick
+    try:
+        records = await asyncio.wait_for(loop.run(2), 60)
+    finally:
+        await hand.close()
+    assert len(records) == 2 and [r.outcome for r in records].count("aborted") == 1
+    commands, acks = wire(link)
+    fresh = [op for i, (s, op) in enumerate(commands) if (s, op) not in commands[:i]]
+    i = fresh.index(Opcode.CLEAR_FAULT)
+    assert fresh[i - 1:i + 3] == [Opcode.STOP, Opcode.CLEAR_FAULT, Opcode.ACTIVATE, Opcode.HOME]
+    assert not [a for a in acks if a[2] in (Result.STALE, Result.NOT_OPERATIONAL)]
+
+
+async def test_a_reboot_mid_command_is_never_reported_done_and_recovers(link):
+    hand = CanHand(TaskSpec(), interface="slcan", channel=link.a)
+    try:
+        await hand.connect()
+        await hand.activate()
+        await hand.select_grip(2)
+        hand.sim(SimOp.REBOOT)
+        outcomes = []
+        for _ in range(20):  # commands while it reboots: each either fails or was ACKed OK on the wire
+            try:
+                await done(hand, link, hand.select_grip(1))
+                outcomes.append("done")
+            except DeviceError:
+                outcomes.append("refused")
+            await asyncio.sleep(0.05)
+        assert "refused" in outcomes and hand.stats["reboots"] == 1
+        end = time.monotonic() + 5
+        while time.monotonic() < end:
+            try:
+                await hand.clear_fault()
+                await hand.activate()
+                break
+            except DeviceError:
+                await asyncio.sleep(0.1)
+        assert (await done(hand, link, hand.select_grip(3))).grip == 3
+    finally:
+        await hand.close()
+
+
+async def test_forty_host_restarts_against_a_powered_hand_all_reconnect(link):
+    reconnected = 0
+    for i in range(40):
+        hand = CanHand(TaskSpec(), interface="slcan", channel=link.a)
+        try:
+            await hand.connect()
+            await hand.activate()
+            await done(hand, link, hand.select_grip(i % 4))
+            reconnected += 1
+        finally:
+            await hand.close()
+    assert reconnected == 40
+    assert not [a for a in wire(link)[1] if a[2] is Result.STALE]
+
+
+async def test_heartbeat_loss_over_slcan_is_a_host_fault_within_250_ms(link):
+    hand = CanHand(TaskSpec(), interface="slcan", channel=link.a)
+    try:
+        await hand.connect()
+        await hand.activate()
+        hand.sim(SimOp.STOP_HEARTBEAT, 1)
+        end = time.monotonic() + 3
+        while hand.lost_at is None and time.monotonic() < end:
+            await asyncio.sleep(0.005)
+        assert hand.lost_at is not None and hand.lost_at - hand.last_heartbeat <= 0.25
+        assert hand.last_state.faults & Fault.COMM_LOST
+    finally:
+        await hand.close()
+
+
+async def test_a_slow_serial_link_gives_retries_never_a_false_done_or_a_bus_off():
+    link = SlcanLink(delay_s=0.03)  # each host-to-hand chunk 30 ms late: past the 50 ms ACK timeout with the reply
+    proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "sim-hand", "--interface", "slcan", "--channel",
+                             link.b, "--arm", "kinematic"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    try:
+        end = time.monotonic() + 30
+        while not any(d == "b>a" for d, _, _ in link.frames) and time.monotonic() < end:
+            time.sleep(0.05)
+        hand = CanHand(TaskSpec(), interface="slcan", channel=link.a, ack_timeout_s=0.05, retries=3)
+        try:
+            await hand.connect()
+            await hand.activate()
+            for g in (0, 1, 2, 3, 1):
+                assert (await done(hand, link, hand.select_grip(g))).grip == g
+            assert not hand.last_state.faults & Fault.BUS_OFF
+        finally:
+            await hand.close()
+    finally:
+        proc.terminate()
+        proc.wait(10)
+        link.close()
