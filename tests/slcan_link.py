@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 import threading
@@ -39,10 +40,8 @@ class SlcanLink:
                 self._record("a>b" if fd == ma else "b>a", chunk)
                 if fd == ma and self.delay_s:
                     time.sleep(self.delay_s)
-                try:
+                with contextlib.suppress(OSError):  # the other end closed: the frame is lost, as on a bus
                     os.write(peer[fd], chunk)
-                except OSError:
-                    pass
 
     def _record(self, direction: str, chunk: bytes) -> None:
         lines = (self._partial[direction] + chunk).split(b"\r")
@@ -57,7 +56,5 @@ class SlcanLink:
         self._thread.join(1.0)
         for master, slave in self._ends:
             for fd in (master, slave):
-                try:
+                with contextlib.suppress(OSError):
                     os.close(fd)
-                except OSError:
-                    pass
