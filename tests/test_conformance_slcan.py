@@ -10,7 +10,6 @@ import time
 from pathlib import Path
 
 import pytest
-from slcan_link import SlcanLink
 
 from gripdrive.clock import RealClock
 from gripdrive.control import ControlLoop
@@ -20,6 +19,7 @@ from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, FaultCode, Kind, Opcode, Result, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.slcan_link import SlcanLink
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
