@@ -79,6 +79,39 @@ async def run(args: argparse.Namespace) -> dict:
             "goal_native_vcan_p99_us": 1000, "wire_limit_us": 270}
 
 
+async def plain_request_reply(n: int) -> dict[str, float]:
+    """The yardstick: python-can alone, asyncio request/reply — a Notifier callback answers each request on the
+    responder's bus, the requester awaits the reply from an AsyncBufferedReader. Both ends in one process."""
+    import can
+
+    loop = asyncio.get_running_loop()
+    req_bus = can.Bus(interface="virtual", channel="plain-rr")
+    rsp_bus = can.Bus(interface="virtual", channel="plain-rr")
+    reply = can.Message(arbitration_id=0x181, data=bytes(8), is_extended_id=False)
+
+    def answer(msg: can.Message) -> None:
+        if msg.arbitration_id == 0x101:
+            rsp_bus.send(reply)
+
+    reader = can.AsyncBufferedReader()
+    notifiers = [can.Notifier(rsp_bus, [answer], loop=loop), can.Notifier(req_bus, [reader], loop=loop)]
+    request = can.Message(arbitration_id=0x101, data=bytes(8), is_extended_id=False)
+    rtts: list[float] = []
+    try:
+        for i in range(n + 50):
+            s = time.perf_counter_ns()
+            req_bus.send(request)
+            await reader.get_message()
+            if i >= 50:  # after the warm-up
+                rtts.append((time.perf_counter_ns() - s) / 1e3)
+    finally:
+        for nt in notifiers:
+            nt.stop()
+        req_bus.shutdown()
+        rsp_bus.shutdown()
+    return {"p50": round(statistics.median(rtts), 1), "p99": round(pct(rtts, 0.99), 1)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--interface", default="virtual")
@@ -87,7 +120,12 @@ def main() -> None:
     ap.add_argument("--motion", action="store_true", help="time SELECT_GRIP (applied to the hand) not STOP")
     args = ap.parse_args()
     args.channel = args.channel or ("bench" if args.interface == "virtual" else "vcan0")
-    print(json.dumps(asyncio.run(run(args)), indent=2))
+    out = asyncio.run(run(args))
+    if args.interface == "virtual":
+        plain = asyncio.run(plain_request_reply(args.n))
+        out["plain_python_can_rtt_us"] = plain
+        out["over_plain_p50"] = round(out["rtt_us"]["p50"] / plain["p50"], 2)
+    print(json.dumps(out, indent=2))
 
 
 if __name__ == "__main__":

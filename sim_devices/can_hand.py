@@ -175,11 +175,13 @@ class FirmwareEmulator:
             if now >= self._next_status and self.state is not NodeState.BOOT:
                 self._next_status = _next_slot(self._next_status, self.status_period, now)
                 self._send_status()
-            wake = min(self._next_heartbeat, self._next_status)
+            wake = self._next_heartbeat
+            if self.state is NodeState.BOOT:  # no STATUS in BOOT: its deadline waits for the end of BOOT
+                wake = min(wake, self.booted_at + self.boot_s)
+            else:
+                wake = min(wake, self._next_status)
             if self.state is NodeState.OPERATIONAL:
                 wake = min(wake, self.last_host_frame + self.watchdog_s)
-            if self.state is NodeState.BOOT:
-                wake = min(wake, self.booted_at + self.boot_s)
             # A host frame arriving meanwhile moves the watchdog deadline later, never earlier: waking at the
             # old one is only a wasted check. Cap the sleep so a new deadline (a reboot) is noticed soon.
             delay = min(max(0.0, wake - time.monotonic()), 0.02)
