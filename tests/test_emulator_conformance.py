@@ -168,3 +168,39 @@ async def test_a_reboot_stays_in_boot_for_500_ms_and_sends_a_boot_heartbeat_firs
         await emu.stop()
         spy.shutdown()
         ebus.shutdown()
+
+
+async def test_every_reject_reason_is_counted_and_nothing_is_applied_or_answered(rig):
+    emu, host = rig
+    await into(emu, host, NodeState.OPERATIONAL)
+    applied, last = len(emu.applied), emu.last_seq
+    while host.bus.recv(timeout=0) is not None:
+        pass
+
+    def send(can_id, raw, **kw):
+        host.bus.send(can.Message(arbitration_id=can_id, data=bytes(raw), **{"is_extended_id": False, **kw}))
+
+    def crc_made_good(can_id, raw):
+        raw[7] = crc8_j1850(bytes([can_id & 0xFF, can_id >> 8]) + bytes(raw[:7]))
+        return raw
+
+    seq = (host.seq + 1) & 0xFF
+    can_id, good = host.enc.encode(Kind.COMMAND, seq=seq, opcode=int(Opcode.SELECT_GRIP), arg=2)
+    # Each bad frame is the good one (the next counter) spoilt one way, so none moves the counter reference.
+    send(can_id, good, is_extended_id=True)  # frame_type
+    send(can_id, good[:6])  # dlc
+    send(can_id, bytes(good[:7]) + bytes([good[7] ^ 0xFF]))  # crc
+    send(can_id, crc_made_good(can_id, bytearray([good[0] | 0x80]) + bytearray(good[1:])))  # a reserved bit
+    send(can_id, good)  # accepted: applied once
+    send(can_id, good)  # the same frame again: repeated counter
+    for _ in range(4):
+        host.enc.encode(Kind.COMMAND, seq=seq, opcode=1, arg=0)  # counters the hand never sees
+    can_id, jumped = host.enc.encode(Kind.COMMAND, seq=(seq + 1) & 0xFF, opcode=int(Opcode.SELECT_GRIP), arg=1)
+    send(can_id, jumped)  # wrong_sequence (the counter jumped by 5)
+    await asyncio.sleep(0.1)
+    r = emu.decoder.rejects
+    for reason in ("frame_type", "dlc", "crc", "out_of_range", "repeated", "wrong_sequence"):
+        assert r[reason] >= 1, reason
+    assert len(emu.applied) == applied + 1 and emu.last_seq == seq != last, "only the one good frame applied"
+    acks = [m for m in iter(lambda: host.bus.recv(timeout=0), None) if m.arbitration_id == 0x181]
+    assert len(acks) == 1, "one ACK: for the good frame only"
