@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 PY=$PWD/.venv/bin/python
 CHANNEL=${GRIPDRIVE_VCAN:-vcan0}
-TESTS=(tests/test_hil_vcan.py)
+TESTS=(tests/test_hil_vcan.py tests/test_can_conformance.py)
 PYTEST_ARGS=(-m vcan -q -p no:cacheprovider -o addopts= "${TESTS[@]}")
 
 native_vcan() {
