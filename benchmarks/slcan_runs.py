@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def ok_acks(link: SlcanLink) -> set[tuple[int, int]]:
-    dec = Decoder(1, "host")
+    dec = Decoder(1, "host", resync_s=-1)  # the record takes no counter verdicts
     out = set()
     for direction, can_id, data in list(link.frames):
         if direction != "b>a":
