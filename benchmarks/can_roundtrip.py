@@ -41,7 +41,7 @@ async def run(args: argparse.Namespace) -> dict:
         emu = FirmwareEmulator(ebus, 1, spec)
         await emu.start()
     else:
-        proc = subprocess.Popen([sys.executable, "-m", "sim_devices.can_hand", "--interface", args.interface,
+        proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "sim-hand", "--interface", args.interface,
                                  "--channel", args.channel], cwd=ROOT, stdout=subprocess.PIPE, text=True)
         proc.stdout.readline()
     hand = CanHand(spec, interface=args.interface, channel=args.channel, ack_timeout_s=0.5, retries=0,

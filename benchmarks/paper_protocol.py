@@ -11,7 +11,7 @@ import json
 import os
 import time
 
-from gripdrive.experiments import studies
+from gripdrive.app.experiments import studies
 
 
 def main() -> None:

@@ -1,5 +1,5 @@
 """``python -m gripdrive`` is the ``gripdrive`` command."""
 
-from .cli import main
+from .app.cli import main
 
 raise SystemExit(main())

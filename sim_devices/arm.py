@@ -25,7 +25,7 @@ import numpy as np
 from gripdrive.task import TaskSpec
 
 from ._quiet import quiet_stdio
-from .hand import GraspReport
+from .backend import GraspReport
 
 with quiet_stdio():  # pybullet prints its build time to fd 1 on import, which would break --json output
     import pybullet as p

@@ -12,7 +12,6 @@ bus-off.
 
 from __future__ import annotations
 
-import argparse
 import asyncio
 import contextlib
 import logging
@@ -24,7 +23,6 @@ from dataclasses import dataclass
 import can
 
 from gripdrive.devices.base import Command, CommandKind, CommandRejected, DeviceFault, Direction, Fault
-from gripdrive.devices.canbus import open_bus
 from gripdrive.protocol import (
     GRIP_NONE,
     PROTOCOL_VERSION,
@@ -363,67 +361,3 @@ class FirmwareEmulator:
         elif op is SimOp.LINK_FAULTS:
             self.link = LinkFaults(rate=arg / 100, drop=bool(arg2 & 1), duplicate=bool(arg2 & 2),
                                    delay=bool(arg2 & 4), corrupt=bool(arg2 & 8))
-
-
-def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
-    p = sub.add_parser("sim-hand", help="run the emulated hand firmware on a CAN bus",
-                       description="The device side of firmware_protocol.md, backed by the simulated hand.")
-    add_arguments(p)
-    p.set_defaults(func=cmd_sim_hand)
-
-
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--interface", default="socketcan", help="python-can interface (default socketcan)")
-    p.add_argument("--channel", default="vcan0", help="CAN channel (default vcan0)")
-    p.add_argument("--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000])
-    p.add_argument("--node-id", type=int, default=1, help="node id 1-15 (default 1)")
-    p.add_argument("--arm", choices=["kinematic", "pybullet"], default="kinematic",
-                   help="hand model: kinematic (light, default) or the PyBullet arm")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--config", help="settings file (TOML): the [task] section sets grips and positions")
-    p.add_argument("-v", "--verbose", action="count", default=0)
-
-
-def cmd_sim_hand(args: argparse.Namespace) -> int:
-    from gripdrive.config import load_settings
-
-    settings = load_settings(args.config)
-    if not 1 <= args.node_id <= 15:
-        from gripdrive.cli import UsageError
-
-        raise UsageError(f"--node-id {args.node_id}: must be 1-15")
-    bus = open_bus(args.interface, args.channel, args.bitrate, node=args.node_id)
-    emulator = FirmwareEmulator(bus, args.node_id, settings.task.spec(), arm=args.arm, seed=args.seed)
-    print(f"sim-hand: node {args.node_id} on {args.interface}:{args.channel} ({args.arm} arm); Ctrl-C stops",
-          flush=True)
-
-    async def main() -> None:
-        loop = asyncio.get_running_loop()
-        stop = asyncio.Event()
-        import signal
-
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            loop.add_signal_handler(sig, stop.set)
-        await emulator.start()
-        try:
-            await stop.wait()
-        finally:
-            await emulator.stop()
-
-    try:
-        asyncio.run(main())
-    finally:
-        bus.shutdown()
-    return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m sim_devices.can_hand", description=__doc__.splitlines()[0])
-    add_arguments(parser)
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING - 10 * args.verbose, format="%(levelname)s %(name)s: %(message)s")
-    return cmd_sim_hand(args)
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

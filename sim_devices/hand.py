@@ -9,9 +9,6 @@ task's geometric rule, for slow machines and the VM.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Protocol
-
 from gripdrive.devices.base import (
     Command,
     CommandKind,
@@ -24,25 +21,7 @@ from gripdrive.devices.base import (
 )
 from gripdrive.task import TaskSpec
 
-
-@dataclass
-class GraspReport:
-    held: bool
-    left_contact: bool
-    right_contact: bool
-    object_rise_m: float
-
-
-class ArmBackend(Protocol):
-    physics_steps: int
-
-    def reset(self, object_class: int) -> None: ...
-    def select_grip(self, grip: int) -> None: ...
-    def move_to(self, position: int) -> None: ...
-    def grasp(self) -> GraspReport: ...
-    def release(self) -> None: ...
-    def stop(self) -> None: ...
-    def close(self) -> None: ...
+from .backend import ArmBackend, GraspReport
 
 
 class KinematicArm:

@@ -21,6 +21,7 @@ from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, FaultCode, Kind, Opcode, Result, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.emulator_port import EmulatorPort
 from sim_devices.slcan_link import SlcanLink
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
@@ -123,7 +124,7 @@ async def test_an_approach_over_slcan_each_done_command_acked_on_the_wire(link):
     try:
         await hand.connect()
         await hand.activate()
-        hand.sim_place_object(1)
+        EmulatorPort.of(hand).place_object(1)
         await asyncio.sleep(0.05)
         await done(hand, link, hand.select_grip(3))
         for _ in range(5):
@@ -139,7 +140,8 @@ async def test_fault_and_recovery_over_slcan_stop_clear_activate_home_and_no_sta
     clock = RealClock()
     user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
     loop = ControlLoop(hand, SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2)), Task(spec), user, user,
-                       RollClassifier(), clock, SimEpisodes(hand.sim_place_object, user, spec.n_objects, seed=3),
+                       RollClassifier(), clock,
+                       SimEpisodes(EmulatorPort.of(hand).place_object, user, spec.n_objects, seed=3),
                        rate_hz=50.0, observers=[UserWatches(user)])
     n = [0]
     orig = loop.tick
@@ -147,7 +149,7 @@ async def test_fault_and_recovery_over_slcan_stop_clear_activate_home_and_no_sta
     async def tick(now):
         n[0] += 1
         if n[0] == 10:
-            hand.sim(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+            EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
             end = time.monotonic() + 2
             while not hand.last_state.faulted and time.monotonic() < end:
                 await asyncio.sleep(0.005)
@@ -172,7 +174,7 @@ async def test_a_reboot_mid_command_is_never_reported_done_and_recovers(link):
         await hand.connect()
         await hand.activate()
         await hand.select_grip(2)
-        hand.sim(SimOp.REBOOT)
+        EmulatorPort.of(hand).send(SimOp.REBOOT)
         outcomes = []
         for _ in range(20):  # commands while it reboots: each either fails or was ACKed OK on the wire
             try:
@@ -215,7 +217,7 @@ async def test_heartbeat_loss_over_slcan_is_a_host_fault_within_250_ms(link):
     try:
         await hand.connect()
         await hand.activate()
-        hand.sim(SimOp.STOP_HEARTBEAT, 1)
+        EmulatorPort.of(hand).send(SimOp.STOP_HEARTBEAT, 1)
         end = time.monotonic() + 3
         while hand.lost_at is None and time.monotonic() < end:
             await asyncio.sleep(0.005)

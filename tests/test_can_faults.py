@@ -15,6 +15,7 @@ from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, Encoder, FaultCode, Kind, Opcode, Result, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.emulator_port import EmulatorPort
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
@@ -69,7 +70,7 @@ async def test_fault_mid_run_recovers_with_stop_clear_activate_home_and_no_stale
         clock = RealClock()
         user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
         loop = ControlLoop(hand, SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2)), Task(spec), user,
-                           user, RollClassifier(), clock, SimEpisodes(hand.sim_place_object, user,
+                           user, RollClassifier(), clock, SimEpisodes(EmulatorPort.of(hand).place_object, user,
                                                                      spec.n_objects, seed=3),
                            rate_hz=100.0, observers=[UserWatches(user)])
         n = [0]
@@ -78,7 +79,7 @@ async def test_fault_mid_run_recovers_with_stop_clear_activate_home_and_no_stale
         async def tick(now):
             n[0] += 1
             if n[0] == 12:
-                hand.sim(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+                EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
                 await wait_for(lambda: hand.last_state.faulted)
             await orig(now)
 
@@ -181,7 +182,7 @@ async def test_clearing_a_fault_leaves_the_hand_inactive_until_activated():
     async with hand_and_emulator() as (hand, emu):
         await hand.connect()
         await hand.activate()
-        hand.sim(SimOp.INJECT_FAULT, int(FaultCode.COLLISION))
+        EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.COLLISION))
         await wait_for(lambda: hand.last_state.faulted)
         await hand.stop()
         await hand.clear_fault()

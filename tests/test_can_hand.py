@@ -17,6 +17,7 @@ from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import FaultCode, Kind, Opcode, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.emulator_port import EmulatorPort
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
@@ -34,7 +35,7 @@ async def test_connect_activate_and_an_approach_that_grasps():
         caps = await hand.connect()
         assert caps.positions == 5 and caps.n_grips == 4
         await hand.activate()
-        hand.sim_place_object(1)
+        EmulatorPort.of(hand).place_object(1)
         await asyncio.sleep(0.02)
         await hand.select_grip(3)
         for _ in range(5):
@@ -49,7 +50,7 @@ async def test_a_latched_device_fault_refuses_motion_without_sending_it():
         await hand.connect()
         await hand.activate()
         await hand.select_grip(1)
-        hand.sim(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+        EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
         await wait_for(lambda: hand.last_state.faulted)
         applied = len(emu.applied)
         with pytest.raises(DeviceFault):
@@ -65,13 +66,13 @@ async def test_heartbeat_loss_is_a_host_fault_within_250_ms_and_recovers():
     async with hand_and_emulator() as (hand, emu):
         await hand.connect()
         await hand.activate()
-        hand.sim(SimOp.STOP_HEARTBEAT, 0)
+        EmulatorPort.of(hand).send(SimOp.STOP_HEARTBEAT, 0)
         await wait_for(lambda: hand.lost_at is not None, 2.0)
         assert hand.lost_at - hand.last_heartbeat <= 0.25
         assert hand.last_state.faults & Fault.COMM_LOST
         with pytest.raises(DeviceFault):
             await hand.select_grip(0)
-        hand.sim(SimOp.RESUME_HEARTBEAT)
+        EmulatorPort.of(hand).send(SimOp.RESUME_HEARTBEAT)
         await wait_for(lambda: not hand._lost)
         await hand.clear_fault()
         await hand.activate()
@@ -98,7 +99,8 @@ async def test_lossy_link_never_applies_a_command_twice_or_out_of_order(mask):
         await hand.connect()
         await hand.activate()
         await hand.select_grip(2)
-        hand.sim(SimOp.LINK_FAULTS, 30, mask)  # 30 % of command frames dropped/duplicated/delayed/corrupted
+        # 30 % of command frames dropped / duplicated / delayed / corrupted
+        EmulatorPort.of(hand).send(SimOp.LINK_FAULTS, 30, mask)
         await asyncio.sleep(0.02)
         expected = 0
         for _ in range(60):
@@ -137,7 +139,7 @@ async def test_device_reboot_mid_episode_recovers_without_restarting_the_process
         user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
         agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2))
         loop = ControlLoop(hand, agent, task, user, user, RollClassifier(), clock,
-                           SimEpisodes(hand.sim_place_object, user, spec.n_objects, seed=3),
+                           SimEpisodes(EmulatorPort.of(hand).place_object, user, spec.n_objects, seed=3),
                            rate_hz=100.0, observers=[UserWatches(user)])
         n = [0]
         orig = loop.tick
@@ -145,7 +147,7 @@ async def test_device_reboot_mid_episode_recovers_without_restarting_the_process
         async def tick(now):
             n[0] += 1
             if n[0] == 15:
-                hand.sim(SimOp.REBOOT)
+                EmulatorPort.of(hand).send(SimOp.REBOOT)
             await orig(now)
 
         loop.tick = tick
@@ -161,7 +163,7 @@ async def test_bus_off_is_surfaced_as_faults_and_recovered():
         await hand.connect()
         await hand.activate()
         await hand.select_grip(1)
-        hand.sim(SimOp.BUS_OFF, 1)  # an error frame, then one second of silence
+        EmulatorPort.of(hand).send(SimOp.BUS_OFF, 1)  # an error frame, then one second of silence
         await wait_for(lambda: hand.last_state.faults & Fault.BUS_OFF, 1.0)
         await wait_for(lambda: hand.lost_at is not None, 1.0)
         with pytest.raises(DeviceFault):

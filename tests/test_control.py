@@ -7,10 +7,10 @@ import pytest
 from gripdrive.clock import VirtualClock
 from gripdrive.control import ControlLoop
 from gripdrive.devices.base import CommandKind, DeviceError, Lifecycle
-from gripdrive.devices.sim import SimArmDevice
 from gripdrive.learner import AgentConfig, SarsaAgent, load, save
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.device import SimArmDevice
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
@@ -263,15 +263,15 @@ def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path):
 
 
 def test_a_summary_of_no_episodes_is_empty_not_an_error():
-    from gripdrive.metrics import summarize
+    from gripdrive.app.metrics import summarize
 
     s = summarize([])
     assert s["episodes"] == 0 and s["blocks"] == [] and s["correct_rate"] is None
 
 
 def test_presses_in_an_aborted_episode_count_in_the_total():
+    from gripdrive.app.metrics import summarize
     from gripdrive.control import EpisodeRecord
-    from gripdrive.metrics import summarize
 
     records = [EpisodeRecord(0, 0, 1, 1, 6, 0, 0.0, "grasped", 1), EpisodeRecord(1, 0, 1, 1, 9, 2, -2.0, "aborted", 1)]
     s = summarize(records)

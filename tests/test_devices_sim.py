@@ -12,7 +12,7 @@ from gripdrive.devices import (
     Lifecycle,
     NotActiveError,
 )
-from gripdrive.devices.sim import SimArmDevice
+from sim_devices.device import SimArmDevice
 
 
 @pytest.fixture(params=["kinematic", "pybullet"])

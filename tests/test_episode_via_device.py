@@ -2,9 +2,9 @@
 classifier, ending in a PNG of the grasp."""
 
 from gripdrive.devices import Direction, GraspState
-from gripdrive.devices.sim import SimArmDevice
 from gripdrive.sensing import HandState, RollClassifier
 from gripdrive.task import TaskSpec
+from sim_devices.device import SimArmDevice
 from sim_devices.user import SimulatedUser, UserProfile
 
 

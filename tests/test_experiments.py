@@ -4,9 +4,9 @@ import sys
 
 import pytest
 
-from gripdrive.experiments import output, studies
-from gripdrive.experiments.blocks import run_blocks
-from gripdrive.experiments.stats import bootstrap_ci, ratio_ci
+from gripdrive.app.experiments import output, studies
+from gripdrive.app.experiments.blocks import run_blocks
+from gripdrive.app.experiments.stats import bootstrap_ci, ratio_ci
 
 
 def small_paper(executor):

@@ -24,6 +24,7 @@ from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, Encoder, Kind, SimOp
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.emulator_port import EmulatorPort
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 
@@ -47,7 +48,7 @@ def _require_vcan():
 
 @pytest.fixture
 def emulator():
-    proc = subprocess.Popen([sys.executable, "-m", "sim_devices.can_hand", "--interface", "socketcan",
+    proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "sim-hand", "--interface", "socketcan",
                              "--channel", CHANNEL, "--arm", "kinematic"], cwd=ROOT, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     line = proc.stdout.readline()
@@ -79,7 +80,7 @@ async def test_an_episode_over_vcan_between_two_processes(emulator):
     async with hand() as h:
         loop = ControlLoop(h, SarsaAgent(AgentConfig(n_actions=spec.n_actions, features="baseline", seed=2)),
                            Task(spec), user, h.button, RollClassifier(stale_after_s=10.0), clock,
-                           SimEpisodes(h.sim_place_object, user, spec.n_objects, seed=3),
+                           SimEpisodes(EmulatorPort.of(h).place_object, user, spec.n_objects, seed=3),
                            observers=[UserWatches(user)])
         records = await loop.run(2)
     assert len(records) == 2 and all(r.outcome in ("grasped", "truncated") for r in records)
@@ -103,10 +104,10 @@ async def test_heartbeat_loss_and_device_watchdog_over_vcan(emulator):
     async with hand() as h:
         await h.activate()
         await h.select_grip(1)
-        h.sim(SimOp.STOP_HEARTBEAT, 0)
+        EmulatorPort.of(h).send(SimOp.STOP_HEARTBEAT, 0)
         await wait_for(lambda: h.lost_at is not None)
         assert h.lost_at - h.last_heartbeat <= 0.25 + VM_SLACK_S
-        h.sim(SimOp.RESUME_HEARTBEAT)
+        EmulatorPort.of(h).send(SimOp.RESUME_HEARTBEAT)
         await wait_for(lambda: not h._lost)
         await h.clear_fault()
         await h.activate()
@@ -134,7 +135,7 @@ async def test_device_reboot_mid_episode_over_vcan(emulator):
     async with hand() as h:
         await h.activate()
         await h.select_grip(2)
-        h.sim(SimOp.REBOOT)
+        EmulatorPort.of(h).send(SimOp.REBOOT)
         await wait_for(lambda: h.stats["reboots"] == 1)
         with pytest.raises(Exception):  # noqa: B017  (COMM_LOST latched: any motion is refused)
             await h.step(1)

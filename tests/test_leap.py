@@ -115,9 +115,9 @@ async def test_the_control_loop_learns_through_the_websocket(tmp_path):
     """The SIV learner, the simulated user's hand served over a real WebSocket, read by the real client."""
     from gripdrive.clock import RealClock
     from gripdrive.control import ControlLoop
-    from gripdrive.devices.sim import SimArmDevice
     from gripdrive.learner import AgentConfig, SarsaAgent
     from gripdrive.task import Task, TaskSpec
+    from sim_devices.device import SimArmDevice
     from sim_devices.user import SimulatedUser, UserProfile
     from sim_devices.world import SimEpisodes, UserWatches, user_feed
 

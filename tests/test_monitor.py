@@ -8,8 +8,8 @@ import threading
 import can
 import pytest
 
+from gripdrive.app.monitor import TrafficDecoder, cmd_monitor
 from gripdrive.devices.canbus import open_bus
-from gripdrive.monitor import TrafficDecoder, cmd_monitor
 from gripdrive.protocol import Encoder, Kind
 from sim_devices.can_hand import FirmwareEmulator
 

@@ -8,16 +8,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gripdrive.app.experiments import studies
+from gripdrive.app.experiments.blocks import run_blocks
+from gripdrive.app.experiments.cli import study_overrides
+from gripdrive.app.metrics import episodes_to_learn
 from gripdrive.clock import VirtualClock
 from gripdrive.control import ControlLoop
-from gripdrive.devices.sim import SimArmDevice
-from gripdrive.experiments import studies
-from gripdrive.experiments.blocks import run_blocks
-from gripdrive.experiments.cli import study_overrides
 from gripdrive.learner import PRODUCT_LEARNER, AgentConfig, SarsaAgent
-from gripdrive.metrics import episodes_to_learn
 from gripdrive.sensing import RollClassifier
 from gripdrive.task import Task, TaskSpec
+from sim_devices.device import SimArmDevice
 from sim_devices.user import SimulatedUser, UserProfile
 from sim_devices.world import SimEpisodes, UserWatches
 

@@ -36,7 +36,6 @@ from ..protocol import (
     Opcode,
     ProtocolError,
     Result,
-    SimOp,
 )
 from ..sensing.base import PressQueue
 from ..task import TaskSpec
@@ -200,13 +199,6 @@ class CanHand(Device):
             self.bus.shutdown()
         for fut in self._pending.values():
             fut.cancel()
-
-    # ----- sim-only controls (the emulator's test port) ---------------------------------------------------------
-    def sim_place_object(self, object_class: int) -> None:
-        self.sim(SimOp.PLACE_OBJECT, object_class)
-
-    def sim(self, op: SimOp, arg: int = 0, arg2: int = 0) -> None:
-        self._send(Kind.SIM, op=int(op), arg=arg, arg2=arg2)
 
     # ----- commands -------------------------------------------------------------------------------------------
     async def _expect_ok(self, opcode: Opcode, arg: int = 0) -> Frame:

@@ -16,9 +16,9 @@ from typing import Any
 
 import numpy as np
 
-from ..learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
+from ...learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
+from ...task import TaskSpec
 from ..metrics import episodes_to_learn, preference_met
-from ..task import TaskSpec
 from . import output
 from .blocks import Block, run_blocks
 from .stats import bootstrap_ci, group, mean, ratio_ci, total

@@ -12,8 +12,8 @@ from collections import Counter
 
 import can
 
-from .devices.canbus import open_bus
-from .protocol import Decoder, Kind, ProtocolError, split_id
+from ..devices.canbus import open_bus
+from ..protocol import Decoder, Kind, ProtocolError, split_id
 
 
 class TrafficDecoder:

@@ -8,11 +8,11 @@ import asyncio
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..clock import VirtualClock
-from ..control import ControlLoop
-from ..learner import SarsaAgent
-from ..sensing.base import RollClassifier
-from ..task import Task, TaskSpec
+from ...clock import VirtualClock
+from ...control import ControlLoop
+from ...learner import SarsaAgent
+from ...sensing.base import RollClassifier
+from ...task import Task, TaskSpec
 
 OUTCOME_FIELDS = ("study", "variant", "user", "run", "agent", "order", "episode", "object", "object_size_mm",
                   "preferred_grip", "final_grip", "correct", "steps", "presses", "reward", "outcome", "approaches",
@@ -41,11 +41,11 @@ def run_block(block: Block) -> list[dict[str, Any]]:
 
 
 async def _run(block: Block) -> list[dict[str, Any]]:
+    from sim_devices.device import SimArmDevice
     from sim_devices.user import SimulatedUser, UserProfile
     from sim_devices.world import SimEpisodes, UserWatches
 
-    from ..devices.sim import SimArmDevice
-    from ..learner import AgentConfig
+    from ...learner import AgentConfig
 
     spec = block.spec
     clock = VirtualClock()
@@ -104,7 +104,7 @@ def _run_ray(blocks: list[Block], progress) -> list[list[dict[str, Any]]]:  # ty
     try:
         import ray  # type: ignore[import-not-found]
     except ImportError:
-        from ..cli import UsageError
+        from ..errors import UsageError
 
         raise UsageError("--executor ray needs Ray: pip install 'ray[default]'") from None
     if not ray.is_initialized():

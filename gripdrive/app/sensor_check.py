@@ -11,8 +11,8 @@ import asyncio
 import time
 from contextlib import AsyncExitStack
 
-from .config import load_settings
-from .sensing.base import RollClassifier
+from ..config import load_settings
+from ..sensing.base import RollClassifier
 
 
 def add_parser(sub) -> None:  # type: ignore[no-untyped-def]

@@ -5,13 +5,10 @@ Physics runs inline: one command is about 24 physics steps (~1 ms), cheaper than
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from gripdrive.devices.base import Capabilities, Command, Device, DeviceState, Fault
+from gripdrive.task import TaskSpec
 
-from ..task import TaskSpec
-from .base import Capabilities, Command, Device, DeviceState, Fault
-
-if TYPE_CHECKING:
-    from sim_devices.hand import SimHand
+from .hand import SimHand, make_arm
 
 
 class SimArmDevice(Device):
@@ -39,8 +36,6 @@ class SimArmDevice(Device):
 
     # ----- Device hooks -----------------------------------------------------------------------------------
     async def _connect(self) -> Capabilities:
-        from sim_devices.hand import SimHand, make_arm  # pybullet only when a sim device is used
-
         self.hand = SimHand(self.spec, make_arm(self.spec, self.backend, self.seed, self.gui))
         self.hand.place_object(0)
         return Capabilities(self.spec.grip_widths_mm, self.spec.positions, name=f"sim-{self.backend}")

@@ -10,16 +10,17 @@ import sys
 from contextlib import AsyncExitStack
 from typing import Any
 
-from .cli import EXIT_INTERRUPTED, RuntimeFailure, UsageError, dumps, install_signal_handlers, now_iso, settings_dict
-from .clock import Clock, RealClock, VirtualClock, raise_priority
-from .config import Settings
-from .control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
-from .devices.base import Device, DeviceError
-from .learner import LearnerFileError, SarsaAgent, load
+from ..clock import Clock, RealClock, VirtualClock, raise_priority
+from ..config import Settings
+from ..control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
+from ..devices.base import Device, DeviceError
+from ..learner import LearnerFileError, SarsaAgent, load
+from ..sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
+from ..task import Task
+from .console import dumps, install_signal_handlers, now_iso, settings_dict
+from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
 from .metrics import summarize
 from .runlog import SCHEMA_VERSION, RunLog
-from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
-from .task import Task
 
 log = logging.getLogger(__name__)
 

@@ -11,13 +11,13 @@ import argparse
 from collections.abc import Callable
 from contextlib import AsyncExitStack
 
-from .cli import UsageError
-from .clock import Clock
-from .config import Settings
-from .control import EpisodeSource, FixedObjects, LoopObserver
-from .devices.base import Device
-from .sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, wrap_deg
-from .task import Task
+from ..clock import Clock
+from ..config import Settings
+from ..control import EpisodeSource, FixedObjects, LoopObserver
+from ..devices.base import Device
+from ..sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, wrap_deg
+from ..task import Task
+from .errors import UsageError
 
 Built = tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, list[LoopObserver]]
 
@@ -42,10 +42,12 @@ async def build(settings: Settings, args: argparse.Namespace, task: Task, clock:
     if args.device == "can":
         # The simulated user presses the hand's own button (through the emulator's test port), so presses
         # reach the learner over the real BUTTON frames.
-        from .devices.can import CanHand
+        from ..devices.can import CanHand
 
         assert isinstance(device, CanHand)
-        observers.append(PressesToButton(user, device))
+        from sim_devices.emulator_port import EmulatorPort
+
+        observers.append(PressesToButton(user, EmulatorPort.of(device)))
         presses = [device.button]
     if args.keyboard:
         presses.append(await _space_bar(stack))
@@ -63,7 +65,7 @@ async def _build_for_a_person(settings: Settings, args: argparse.Namespace, task
     sensor = await open_sensor(args.sensor, settings, stack, args.leap_url, args.serial_port)
     presses: list[ExplicitFeedback] = [await _space_bar(stack)]
     if args.device == "can":
-        from .devices.can import CanHand
+        from ..devices.can import CanHand
 
         assert isinstance(device, CanHand)
         presses.append(device.button)
@@ -88,7 +90,7 @@ class PlacedObjects(FixedObjects):
 
 
 async def _space_bar(stack: AsyncExitStack) -> ExplicitFeedback:
-    from .sensing.keyboard import SpaceBar
+    from ..sensing.keyboard import SpaceBar
 
     bar = SpaceBar()
     await bar.start()
@@ -99,27 +101,25 @@ async def _space_bar(stack: AsyncExitStack) -> ExplicitFeedback:
 class PressesToButton:
     """After the user watched the hand, forward its presses to the emulated hand's button."""
 
-    def __init__(self, user: ExplicitFeedback, hand) -> None:  # type: ignore[no-untyped-def]
-        self.user, self.hand = user, hand
+    def __init__(self, user: ExplicitFeedback, port) -> None:  # type: ignore[no-untyped-def]
+        self.user, self.port = user, port
 
     def after_command(self, state: object, tick: int) -> None:
-        from .protocol import SimOp
-
         for _ in self.user.drain():
-            self.hand.sim(SimOp.PRESS_BUTTON)
+            self.port.press_button()
 
 
 async def _device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack):  # type: ignore[no-untyped-def]
     spec = task.spec
     if args.device == "sim":
-        from .devices.sim import SimArmDevice
+        from sim_devices.device import SimArmDevice
 
         dev = SimArmDevice(spec, seed=args.seed, backend=args.arm,
                            command_timeout_s=settings.loop.command_timeout_s)
         await dev.connect()
         stack.push_async_callback(dev.close)
         return dev, dev.place_object
-    from .devices.can import CanHand
+    from ..devices.can import CanHand
 
     if args.emulate:
         await _start_emulator(settings, args, spec, stack)
@@ -127,7 +127,9 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
     await hand.connect()
     stack.push_async_callback(hand.close)
     if args.emulate or args.test_port:
-        return hand, hand.sim_place_object
+        from sim_devices.emulator_port import EmulatorPort
+
+        return hand, EmulatorPort.of(hand).place_object
     return hand, _person_places  # a real hand: the person puts the object in front of it
 
 
@@ -151,7 +153,7 @@ async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap
     sensor: GestureSensor
     hand = settings.sensor.hand
     if kind == "leap":
-        from .sensing.leap import LeapWebSocketSensor
+        from ..sensing.leap import LeapWebSocketSensor
 
         url = leap_url
         if url is None and feed is not None:
@@ -167,7 +169,7 @@ async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap
             url = emulator.url
         sensor = LeapWebSocketSensor(url or settings.sensor.leap_url, hand=hand)
     elif kind == "serial":
-        from .sensing.serial_imu import SerialRollSensor
+        from ..sensing.serial_imu import SerialRollSensor
 
         port = serial_port
         if port is None and feed is not None:
@@ -183,7 +185,7 @@ async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap
             port = imu.url
         sensor = SerialRollSensor(port or settings.sensor.serial_port, settings.sensor.serial_baudrate, hand=hand)
     elif kind == "leapc":
-        from .sensing.leap import LeapCSensor
+        from ..sensing.leap import LeapCSensor
 
         sensor = LeapCSensor(hand=hand)
     else:
@@ -196,7 +198,7 @@ async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap
 async def _start_emulator(settings: Settings, args: argparse.Namespace, spec, stack: AsyncExitStack) -> None:  # type: ignore[no-untyped-def]
     from sim_devices.can_hand import FirmwareEmulator
 
-    from .devices.canbus import open_bus
+    from ..devices.canbus import open_bus
 
     can = settings.can
     bus = open_bus(can.interface, can.channel, can.bitrate, node=can.node_id)

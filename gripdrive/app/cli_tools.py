@@ -7,7 +7,7 @@ from typing import Any
 
 
 def _sim_hand(sub: Any) -> None:
-    from sim_devices.can_hand import add_parser
+    from .sim_hand import add_parser
 
     add_parser(sub)
 

@@ -7,28 +7,15 @@ recover exits 1 with one line; a run stopped by Ctrl-C exits 130 after a clean s
 from __future__ import annotations
 
 import argparse
-import asyncio
-import json
 import logging
-import os
-import signal
 import sys
-import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any, NoReturn
 
-from .config import ConfigError, Settings, load_settings
-from .sensing.base import SensorError
-
-EXIT_USAGE = 2
-EXIT_RUNTIME = 1
-EXIT_INTERRUPTED = 130
-
-
-class UsageError(Exception):
-    """Bad command-line input: one line, exit 2."""
+from ..config import ConfigError, load_settings
+from ..sensing.base import SensorError
+from .errors import EXIT_INTERRUPTED, EXIT_RUNTIME, EXIT_USAGE, RuntimeFailure, UsageError
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -147,7 +134,7 @@ def _extra_parsers() -> list[Callable[[Any], None]]:
 
 
 def _version() -> str:
-    from . import __version__
+    from .. import __version__
 
     return __version__
 
@@ -171,49 +158,3 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrokenPipeError:  # the reader of our output went away (| head): not an error of ours
         sys.stderr.close()
         return 0
-
-
-class RuntimeFailure(Exception):
-    """A run that could not go on (device unreachable, not recovering): one line, exit 1."""
-
-
-def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[[], None],
-                            main_task: asyncio.Task[Any]) -> None:
-    """First SIGINT/SIGTERM: a clean stop. Second: cancel the run (its finally blocks still stop the
-    device). Third: exit at once."""
-    count = [0]
-
-    def handler(signame: str) -> None:
-        count[0] += 1
-        if count[0] == 1:
-            print(f"\n{signame}: stopping after this tick (again to force)", file=sys.stderr)
-            on_first()
-        elif count[0] == 2:
-            print(f"\n{signame}: forcing stop", file=sys.stderr)
-            main_task.cancel()
-        else:
-            os._exit(EXIT_INTERRUPTED)
-
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        loop.add_signal_handler(sig, handler, sig.name)
-
-
-def json_default(o: Any) -> Any:
-    if hasattr(o, "__dataclass_fields__"):
-        return asdict(o)
-    if isinstance(o, Path):
-        return str(o)
-    raise TypeError(f"not serialisable: {type(o).__name__}")
-
-
-def dumps(obj: Any) -> str:
-    return json.dumps(obj, default=json_default, indent=2)
-
-
-def settings_dict(settings: Settings) -> dict[str, Any]:
-    return settings.model_dump(mode="json")
-
-
-def now_iso() -> str:
-    return time.strftime("%Y-%m-%dT%H:%M:%S%z")
-

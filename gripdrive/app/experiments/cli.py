@@ -60,7 +60,7 @@ class LiveProgress:
 
 def study_overrides(path: Path | None) -> studies.Overrides:
     """The [task], [learner] and [user] fields a config file sets, checked like any run's settings."""
-    from ..config import ConfigError, load_settings
+    from ...config import ConfigError, load_settings
 
     if path is None:
         return studies.Overrides()
@@ -86,7 +86,7 @@ def _frozen(value: Any) -> Any:
 
 
 def _variants(text: str) -> tuple[str, ...]:
-    from ..cli import UsageError
+    from ..errors import UsageError
 
     variants = tuple(v.strip() for v in text.split(",") if v.strip())
     unknown = [v for v in variants if v not in studies.VARIANTS]
@@ -97,7 +97,7 @@ def _variants(text: str) -> tuple[str, ...]:
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
-    from ..cli import UsageError
+    from ..errors import UsageError
 
     name = args.experiment
     for flag in ("users", "workers", "episodes"):

@@ -1,0 +1,61 @@
+"""``gripdrive sim-hand``: the emulated hand firmware (sim_devices.can_hand) on a CAN bus, for the HIL tests,
+the conformance suite and anyone trying the CAN path without a hand."""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+
+from sim_devices.can_hand import FirmwareEmulator
+
+from ..config import load_settings
+from ..devices.canbus import open_bus
+from .errors import UsageError
+
+
+def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
+    p = sub.add_parser("sim-hand", help="run the emulated hand firmware on a CAN bus",
+                       description="The device side of firmware_protocol.md, backed by the simulated hand.")
+    add_arguments(p)
+    p.set_defaults(func=cmd_sim_hand)
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("--channel", default="vcan0", help="CAN channel (default vcan0)")
+    p.add_argument("--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000])
+    p.add_argument("--node-id", type=int, default=1, help="node id 1-15 (default 1)")
+    p.add_argument("--arm", choices=["kinematic", "pybullet"], default="kinematic",
+                   help="hand model: kinematic (light, default) or the PyBullet arm")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--config", help="settings file (TOML): the [task] section sets grips and positions")
+    p.add_argument("-v", "--verbose", action="count", default=0)
+
+
+def cmd_sim_hand(args: argparse.Namespace) -> int:
+    settings = load_settings(args.config)
+    if not 1 <= args.node_id <= 15:
+        raise UsageError(f"--node-id {args.node_id}: must be 1-15")
+    bus = open_bus(args.interface, args.channel, args.bitrate, node=args.node_id)
+    emulator = FirmwareEmulator(bus, args.node_id, settings.task.spec(), arm=args.arm, seed=args.seed)
+    print(f"sim-hand: node {args.node_id} on {args.interface}:{args.channel} ({args.arm} arm); Ctrl-C stops",
+          flush=True)
+
+    async def main() -> None:
+        loop = asyncio.get_running_loop()
+        stop = asyncio.Event()
+        import signal
+
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            loop.add_signal_handler(sig, stop.set)
+        await emulator.start()
+        try:
+            await stop.wait()
+        finally:
+            await emulator.stop()
+
+    try:
+        asyncio.run(main())
+    finally:
+        bus.shutdown()
+    return 0
