@@ -12,7 +12,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig
+from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig, learner_class
 from .learner.features import CONTEXT_FIELDS
 from .task import TaskSpec
 
@@ -52,8 +52,10 @@ assert set(ContextField.__args__) == set(CONTEXT_FIELDS)  # type: ignore[attr-de
 
 
 class LearnerSettings(_Section):
-    """The product learner's defaults (gripdrive.learner.product); docs/seed.toml sets the seed's."""
+    """The product learner's defaults (gripdrive.learner.product); docs/seed.toml sets the seed's. The fields
+    after ``kind`` configure SARSA(λ); another kind of learner takes what it needs of them."""
 
+    kind: str = Field("sarsa", description="which learner (gripdrive.learner.registry)")
     features: Literal["siv", "baseline", "nosiv"] = "siv"
     alpha: float = Field(0.5, gt=0, le=1, description="step size on Q(s,a) (divided over active features)")
     gamma: float = Field(1.0, ge=0, le=1)
@@ -76,20 +78,20 @@ class LearnerSettings(_Section):
 
     @model_validator(mode="after")
     def _learnable(self) -> LearnerSettings:
-        try:  # the learner's own checks (step size that diverges, unknown tile-width field, ...)
-            self.agent_config(n_actions=2, seed=0)
-        except (ValueError, KeyError) as e:
+        try:  # the learner's own checks (its kind, a step size that diverges, an unknown tile width, ...)
+            learner_class(self.kind).config_from(2, self.options(), 0)
+        except (ValueError, KeyError, TypeError) as e:
             raise ValueError(str(e).strip("'\"")) from None
         return self
 
+    def options(self) -> dict[str, Any]:
+        """The settings as the learner class takes them (``config_from``)."""
+        return {**self.model_dump(exclude={"kind"}), "context": tuple(self.context),
+                "extra_tilings": tuple(tuple(g) for g in self.extra_tilings)}
+
     def agent_config(self, n_actions: int, seed: int) -> AgentConfig:
-        return AgentConfig(n_actions=n_actions, features=self.features, alpha=self.alpha, gamma=self.gamma,
-                           lam=self.lam, epsilon=self.epsilon, policy=self.policy,
-                           temperature=self.temperature, trace=self.trace, q_learning=self.q_learning,
-                           numtilings=self.numtilings, table_size=self.table_size,
-                           alpha_per_feature=self.alpha_per_feature, bias=self.bias,
-                           tile_widths=dict(self.tile_widths), context=tuple(self.context),
-                           extra_tilings=tuple(tuple(g) for g in self.extra_tilings), seed=seed)
+        """The SARSA(λ) configuration these settings describe."""
+        return AgentConfig(n_actions=n_actions, seed=seed, **self.options())
 
 
 class ClassifierSettings(_Section):

@@ -29,7 +29,7 @@ from typing import Any, Protocol
 from .clock import Clock
 from .devices.base import Command, CommandKind, Device, DeviceError, DeviceFault, DeviceState, Lifecycle
 from .episode import EpisodeTracker, action_command
-from .learner import SarsaAgent, save
+from .learner import Learner, save
 from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
 from .task import Task
 
@@ -123,7 +123,7 @@ class LoopObserver(Protocol):
 
 
 class ControlLoop:
-    def __init__(self, device: Device, agent: SarsaAgent, task: Task, sensor: GestureSensor | None,
+    def __init__(self, device: Device, agent: Learner, task: Task, sensor: GestureSensor | None,
                  feedback: ExplicitFeedback, classifier: RollClassifier, clock: Clock,
                  episodes: EpisodeSource, rate_hz: float = 10.0, checkpoint: Path | None = None,
                  on_episode: Callable[[EpisodeRecord], None] | None = None,

@@ -111,12 +111,18 @@ def applied(link, seq, opcode):
 
 
 async def done(hand, link, call):
-    """Run a hand method; check that what it reports done, the hand ACKed OK for that seq and opcode."""
+    """Run a hand method; check that what it reports done, the hand ACKed OK for that seq and opcode. (The
+    record may lag the host by a moment — a spy's thread on vcan, slower still in the VM: wait for it.)"""
     state = await call
     seq = hand._seq
-    opcode = next(op for s, op in reversed(wire(link)[0]) if s == seq)
-    assert applied(link, seq, opcode), f"reported done, but no OK ACK for seq {seq} {opcode.name} on the wire"
-    return state
+    end = time.monotonic() + 5.0
+    while True:
+        commands, _ = wire(link)
+        sent = [op for s, op in commands if s == seq]
+        if sent and applied(link, seq, sent[-1]):
+            return state
+        assert time.monotonic() < end, f"reported done, but no OK ACK for seq {seq} {sent} on the wire"
+        await asyncio.sleep(0.01)
 
 
 async def test_an_approach_over_slcan_each_done_command_acked_on_the_wire(link):
@@ -161,6 +167,7 @@ async def test_fault_and_recovery_over_slcan_stop_clear_activate_home_and_no_sta
     finally:
         await hand.close()
     assert len(records) == 2 and [r.outcome for r in records].count("aborted") == 1
+    await asyncio.sleep(0.5)  # the record may lag (a spy thread on vcan)
     commands, acks = wire(link)
     fresh = [op for i, (s, op) in enumerate(commands) if (s, op) not in commands[:i]]
     i = fresh.index(Opcode.CLEAR_FAULT)
@@ -209,6 +216,7 @@ async def test_forty_host_restarts_against_a_powered_hand_all_reconnect(link):
         finally:
             await hand.close()
     assert reconnected == 40
+    await asyncio.sleep(0.5)
     assert not [a for a in wire(link)[1] if a[2] is Result.STALE]
 
 

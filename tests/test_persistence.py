@@ -45,8 +45,8 @@ def test_truncated_and_corrupt_files_are_refused_with_a_clear_error(tmp_path):
         load(tmp_path / "short.npz")
     agent = trained_agent()
     agent.weights[3, 2] = 0.123
-    arrays = persistence._arrays(agent)
-    header = persistence.dumps_header(trained_agent(), persistence._arrays(trained_agent()))
+    arrays = agent.state_arrays()
+    header = persistence.dumps_header(trained_agent(), trained_agent().state_arrays())
     np.savez(tmp_path / "tampered.npz", header=np.frombuffer(header, dtype=np.uint8), **arrays)
     with pytest.raises(LearnerFileError, match="checksum"):
         load(tmp_path / "tampered.npz")

@@ -14,7 +14,7 @@ from ..clock import Clock, RealClock, VirtualClock, raise_priority
 from ..config import Settings
 from ..control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
 from ..devices.base import Device, DeviceError
-from ..learner import LearnerFileError, SarsaAgent, load
+from ..learner import Learner, LearnerFileError, learner_class, load
 from ..sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
 from ..task import Task
 from .console import dumps, install_signal_handlers, now_iso, settings_dict
@@ -86,12 +86,16 @@ class Run:
         self.task = Task(settings.task.spec())
 
     # ----- building -------------------------------------------------------------------------------------
-    def make_agent(self) -> SarsaAgent:
-        config = self.settings.learner.agent_config(self.task.spec.n_actions, self.args.seed)
+    def make_agent(self) -> Learner:
+        learner = self.settings.learner
+        cls = learner_class(learner.kind)
+        config = cls.config_from(self.task.spec.n_actions, learner.options(), self.args.seed)
         if self.args.load is None:
-            return SarsaAgent(config)
+            made: Learner = cls(config)
+            return made
         try:
-            return load(self.args.load, expect=config)
+            loaded: Learner = load(self.args.load, expect=config)
+            return loaded
         except LearnerFileError as e:
             raise UsageError(str(e)) from None
 

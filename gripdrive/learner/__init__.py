@@ -10,9 +10,11 @@ A firmware host runs it inside its own loop::
 """
 
 from .agent import AgentConfig, SarsaAgent
+from .base import Learner
 from .features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, FeatureSet
 from .persistence import LearnerFileError, load, save
 from .product import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
+from .registry import LEARNERS, learner_class, make_learner
 from .tiles import IndexHashTable, TileCoder, tiles
 
 __all__ = [
@@ -25,10 +27,14 @@ __all__ = [
     "AgentConfig",
     "FeatureSet",
     "IndexHashTable",
+    "LEARNERS",
+    "Learner",
     "LearnerFileError",
     "SarsaAgent",
     "TileCoder",
+    "learner_class",
     "load",
+    "make_learner",
     "save",
     "tiles",
 ]

@@ -24,13 +24,13 @@ import operator
 import random
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 
 from . import policies
 from .features import DEFAULT_TILE_WIDTHS, FeatureSet
-from .tiles import TileCoder
+from .tiles import IndexHashTable, TileCoder
 
 TraceKind = Literal["accumulating", "replacing", "true_online"]
 PolicyKind = Literal["egreedy", "softmax"]
@@ -106,11 +106,24 @@ class AgentConfig:
 
 
 class SarsaAgent:
-    """The grip-preference learner. Not thread-safe; one call at a time from the host's loop.
+    """The grip-preference learner (gripdrive.learner.base.Learner). Not thread-safe; one call at a time from
+    the host's loop.
 
     ``weights[a, i]`` is the weight of feature ``i`` for action ``a`` (action-major, so one action's
     weights are a contiguous row: the hot path reads and writes rows with ``take`` / ``add.at``).
     """
+
+    kind: ClassVar[str] = "sarsa"
+
+    @classmethod
+    def config_from(cls, n_actions: int, options: Mapping[str, Any], seed: int) -> AgentConfig:
+        """An AgentConfig from the [learner] settings (their ``kind`` left out)."""
+        fields = {k: v for k, v in options.items() if k != "kind"}
+        return AgentConfig(n_actions=n_actions, seed=seed, **fields)
+
+    @classmethod
+    def config_from_dict(cls, d: Mapping[str, Any]) -> AgentConfig:
+        return AgentConfig(**d)
 
     def __init__(self, config: AgentConfig) -> None:
         self.config = config
@@ -235,6 +248,55 @@ class SarsaAgent:
         self._x_cache.clear()
         self._x_sets.clear()
         self.q_last = None
+
+    # ----- persistence (gripdrive.learner.persistence) --------------------------------------------------------
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """Weights, traces, the tile table and the in-episode features, as arrays."""
+        items = self.coder.iht.items()
+        width = len(self.features.fields) + 1
+        coords = np.array([c for c, _ in items], dtype=np.int64).reshape(len(items), width)
+        arrays = {"weights": self.weights, "tile_coords": coords,
+                  "tile_index": np.array([i for _, i in items], dtype=np.int64)}
+        if self.traces is not None:
+            arrays["traces"] = self.traces
+        if self.last_features is not None:
+            arrays["last_features"] = self.last_features.astype(np.int64)
+        return arrays
+
+    def state_header(self) -> dict[str, Any]:
+        version, internal, gauss = self.rng.getstate()
+        return {"rng_state": [version, list(internal), gauss], "episodes": self.episodes, "steps": self.steps,
+                "last_action": self.last_action, "q_old": self.q_old,
+                "q_last": self.q_last,  # cached Q of the last action: continuing bit for bit needs it
+                "overfull_count": self.coder.iht.overfull_count}
+
+    @classmethod
+    def restore(cls, config: AgentConfig, header: Mapping[str, Any], arrays: Mapping[str, np.ndarray]
+                ) -> SarsaAgent:
+        """An agent from saved state; KeyError/ValueError/TypeError if the contents do not fit the config."""
+        agent = cls(config)
+        weights = arrays["weights"]
+        if weights.shape != agent.weights.shape or weights.dtype != agent.weights.dtype:
+            raise ValueError(f"weights have shape {weights.shape}, expected {agent.weights.shape}")
+        agent.weights[...] = weights
+        if agent.traces is not None:
+            agent.traces[...] = arrays["traces"]
+        iht = IndexHashTable.from_items(
+            config.table_size,
+            list(zip(arrays["tile_coords"].tolist(), arrays["tile_index"].tolist(), strict=True)),
+            int(header["overfull_count"]),
+        )
+        agent.coder.replace_table(iht)
+        agent.forget_feature_cache()
+        version, internal, gauss = header["rng_state"]
+        agent.rng.setstate((version, tuple(internal), gauss))
+        agent.episodes, agent.steps = int(header["episodes"]), int(header["steps"])
+        agent.last_action = header["last_action"]
+        agent.q_old = float(header["q_old"])
+        agent.q_last = header.get("q_last")
+        if "last_features" in arrays:
+            agent.last_features = arrays["last_features"].astype(np.intp)
+        return agent
 
     # ----- internals ------------------------------------------------------------------------------------
     def _require_episode(self) -> tuple[np.ndarray, int]:

@@ -19,8 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from .agent import AgentConfig, SarsaAgent
-from .tiles import IndexHashTable
+from .base import Learner
 
 FORMAT = "gripdrive.learner"
 SCHEMA_VERSION = 1
@@ -39,45 +38,23 @@ def _digest(arrays: dict[str, np.ndarray]) -> str:
     return h.hexdigest()
 
 
-def _arrays(agent: SarsaAgent) -> dict[str, np.ndarray]:
-    items = agent.coder.iht.items()
-    width = len(agent.features.fields) + 1
-    coords = np.array([c for c, _ in items], dtype=np.int64).reshape(len(items), width)
-    arrays = {
-        "weights": agent.weights,
-        "tile_coords": coords,
-        "tile_index": np.array([i for _, i in items], dtype=np.int64),
-    }
-    if agent.traces is not None:
-        arrays["traces"] = agent.traces
-    if agent.last_features is not None:
-        arrays["last_features"] = agent.last_features.astype(np.int64)
-    return arrays
-
-
-def dumps_header(agent: SarsaAgent, arrays: dict[str, np.ndarray]) -> bytes:
-    version, internal, gauss = agent.rng.getstate()
+def dumps_header(learner: Learner, arrays: dict[str, np.ndarray]) -> bytes:
     header = {
         "format": FORMAT,
         "schema": SCHEMA_VERSION,
-        "config": agent.config.to_dict(),
-        "rng_state": [version, list(internal), gauss],
-        "episodes": agent.episodes,
-        "steps": agent.steps,
-        "last_action": agent.last_action,
-        "q_old": agent.q_old,
-        "q_last": agent.q_last,  # cached Q of the last action: continuing bit for bit needs it
-        "overfull_count": agent.coder.iht.overfull_count,
+        "kind": learner.kind,
+        "config": learner.config.to_dict(),
+        **learner.state_header(),
         "sha256": _digest(arrays),
     }
     return json.dumps(header, sort_keys=True).encode()
 
 
-def save(agent: SarsaAgent, path: str | os.PathLike[str]) -> Path:
-    """Write ``agent`` to ``path`` atomically; returns the path."""
+def save(learner: Learner, path: str | os.PathLike[str]) -> Path:
+    """Write ``learner`` to ``path`` atomically; returns the path."""
     target = Path(path)
-    arrays = _arrays(agent)
-    header = np.frombuffer(dumps_header(agent, arrays), dtype=np.uint8)
+    arrays = learner.state_arrays()
+    header = np.frombuffer(dumps_header(learner, arrays), dtype=np.uint8)
     fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent or ".")
     try:
         with os.fdopen(fd, "wb") as f:
@@ -105,8 +82,9 @@ def _fsync_dir(directory: Path) -> None:
         os.close(fd)
 
 
-def load(path: str | os.PathLike[str], expect: AgentConfig | None = None) -> SarsaAgent:
-    """Read an agent; with ``expect``, refuse a file whose configuration differs (ignoring the seed)."""
+def load(path: str | os.PathLike[str], expect: Any | None = None) -> Any:
+    """Read a learner of whichever kind the file holds; with ``expect`` (a config), refuse a file of another
+    kind or configuration (the seed aside). Raises LearnerFileError with a one-line reason."""
     p = Path(path)
     try:
         with np.load(p, allow_pickle=False) as npz:
@@ -118,9 +96,11 @@ def load(path: str | os.PathLike[str], expect: AgentConfig | None = None) -> Sar
     if "header" not in arrays:
         raise LearnerFileError(f"{p}: no header; not a gripdrive learner file")
     try:
-        header: dict[str, Any] = json.loads(arrays.pop("header").tobytes().decode())
+        header: Any = json.loads(arrays.pop("header").tobytes().decode())
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise LearnerFileError(f"{p}: header is corrupt ({e})") from None
+    if not isinstance(header, dict):
+        raise LearnerFileError(f"{p}: header is not a JSON object")
     if header.get("format") != FORMAT:
         raise LearnerFileError(f"{p}: format {header.get('format')!r}, expected {FORMAT!r}")
     if header.get("schema") != SCHEMA_VERSION:
@@ -128,48 +108,30 @@ def load(path: str | os.PathLike[str], expect: AgentConfig | None = None) -> Sar
                                f"{SCHEMA_VERSION}")
     if _digest(arrays) != header.get("sha256"):
         raise LearnerFileError(f"{p}: checksum mismatch; the file is corrupt")
+    from .registry import LEARNERS  # the registry imports the learners, which import nothing of this
+
+    kind = header.get("kind", "sarsa")  # files before kinds were SARSA
+    cls = LEARNERS.get(kind)
+    if cls is None:
+        raise LearnerFileError(f"{p}: a {kind!r} learner, which this gripdrive does not know "
+                               f"(known: {', '.join(sorted(LEARNERS))})")
     try:
-        config = AgentConfig(**header["config"])
-    except (TypeError, ValueError) as e:
+        config = cls.config_from_dict(header["config"])
+    except (KeyError, TypeError, ValueError) as e:
         raise LearnerFileError(f"{p}: stored configuration is invalid ({e})") from None
     if expect is not None:
-        _check_compatible(p, config, expect)
-    return _rebuild(p, config, header, arrays)
-
-
-def _check_compatible(p: Path, found: AgentConfig, expect: AgentConfig) -> None:
-    a, b = found.to_dict(), expect.to_dict()
-    diffs = [k for k in a if k != "seed" and a[k] != b[k]]
-    if diffs:
-        k = diffs[0]
-        raise LearnerFileError(f"{p}: saved with {k}={a[k]!r}, but this run uses {k}={b[k]!r}")
-
-
-def _rebuild(p: Path, config: AgentConfig, header: dict[str, Any], arrays: dict[str, np.ndarray]
-             ) -> SarsaAgent:
-    agent = SarsaAgent(config)
+        _check_compatible(p, kind, config, expect)
     try:
-        weights = arrays["weights"]
-        if weights.shape != agent.weights.shape or weights.dtype != agent.weights.dtype:
-            raise ValueError(f"weights have shape {weights.shape}, expected {agent.weights.shape}")
-        agent.weights[...] = weights
-        if agent.traces is not None:
-            agent.traces[...] = arrays["traces"]
-        iht = IndexHashTable.from_items(
-            config.table_size,
-            list(zip(arrays["tile_coords"].tolist(), arrays["tile_index"].tolist(), strict=True)),
-            int(header["overfull_count"]),
-        )
-        agent.coder.replace_table(iht)
-        agent.forget_feature_cache()
-        version, internal, gauss = header["rng_state"]
-        agent.rng.setstate((version, tuple(internal), gauss))
-        agent.episodes, agent.steps = int(header["episodes"]), int(header["steps"])
-        agent.last_action = header["last_action"]
-        agent.q_old = float(header["q_old"])
-        agent.q_last = header.get("q_last")
-        if "last_features" in arrays:
-            agent.last_features = arrays["last_features"].astype(np.intp)
+        return cls.restore(config, header, arrays)
     except (KeyError, ValueError, TypeError) as e:
         raise LearnerFileError(f"{p}: inconsistent contents ({e})") from None
-    return agent
+
+
+def _check_compatible(p: Path, kind: str, found: Any, expect: Any) -> None:
+    if type(found) is not type(expect):
+        raise LearnerFileError(f"{p}: saved by a {kind!r} learner, but this run uses another kind")
+    a, b = found.to_dict(), expect.to_dict()
+    diffs = [k for k in a if k != "seed" and a[k] != b.get(k)]
+    if diffs:
+        k = diffs[0]
+        raise LearnerFileError(f"{p}: saved with {k}={a[k]!r}, but this run uses {k}={b.get(k)!r}")

@@ -10,7 +10,7 @@ from typing import Any
 
 from ...clock import VirtualClock
 from ...control import ControlLoop
-from ...learner import SarsaAgent
+from ...learner import make_learner
 from ...sensing.base import RollClassifier
 from ...task import Task, TaskSpec
 
@@ -31,7 +31,7 @@ class Block:
     run: int = 0
     order: int = 0  # position in the (blind, shuffled) running order
     spec: TaskSpec = field(default_factory=TaskSpec)
-    learner: tuple[tuple[str, Any], ...] = ()  # AgentConfig overrides, e.g. (("q_learning", True),)
+    learner: tuple[tuple[str, Any], ...] = ()  # learner options, e.g. (("q_learning", True),); "kind" picks one
     user_profile: tuple[tuple[str, Any], ...] = ()  # UserProfile overrides
     arm: str = "pybullet"
 
@@ -45,15 +45,13 @@ async def _run(block: Block) -> list[dict[str, Any]]:
     from sim_devices.user import SimulatedUser, UserProfile
     from sim_devices.world import SimEpisodes, UserWatches
 
-    from ...learner import AgentConfig
-
     spec = block.spec
     clock = VirtualClock()
     user = SimulatedUser(spec, UserProfile(**dict(block.user_profile)), preference=block.preference,
                          seed=block.seed + 1, clock=clock.now)
     device = SimArmDevice(spec, seed=block.seed, backend=block.arm)
-    agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, features=block.agent, seed=block.seed + 2,
-                                   **dict(block.learner)))
+    options = {"features": block.agent, **dict(block.learner)}
+    agent = make_learner(options.pop("kind", "sarsa"), spec.n_actions, options, block.seed + 2)
     loop = ControlLoop(device, agent, Task(spec), user, user, RollClassifier(), clock,
                        SimEpisodes(device.place_object, user, spec.n_objects, objects=block.objects),
                        observers=[UserWatches(user)])
