@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig, learner_class
 from .learner.features import CONTEXT_FIELDS
+from .sensing.registry import CLASSIFIERS
 from .task import TaskSpec
 
 PositiveFloat = Annotated[float, Field(gt=0)]
@@ -97,6 +98,7 @@ class LearnerSettings(_Section):
 class ClassifierSettings(_Section):
     """Hand roll → thumbs up / down. Defaults: right hand, Leap convention (thumbs up at -90°)."""
 
+    kind: str = Field("roll", description="which gesture classifier (gripdrive.sensing.registry)")
     up_min_deg: float = Field(-135.0, ge=-180, le=180)
     up_max_deg: float = Field(-45.0, ge=-180, le=180)
     down_min_deg: float = Field(45.0, ge=-180, le=180)
@@ -111,6 +113,8 @@ class ClassifierSettings(_Section):
             raise ValueError("up_min_deg must be below up_max_deg")
         if not self.down_min_deg < self.down_max_deg:
             raise ValueError("down_min_deg must be below down_max_deg")
+        if self.kind not in CLASSIFIERS:
+            raise ValueError(f"kind: unknown classifier {self.kind!r} (known: {', '.join(sorted(CLASSIFIERS))})")
         return self
 
 

@@ -30,7 +30,7 @@ from .clock import Clock
 from .devices.base import Command, CommandKind, Device, DeviceError, DeviceFault, DeviceState, Lifecycle
 from .episode import EpisodeTracker, action_command
 from .learner import Learner, save
-from .sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
+from .sensing.base import ExplicitFeedback, GestureClassifier, GestureSensor
 from .task import Task
 
 log = logging.getLogger(__name__)
@@ -124,7 +124,7 @@ class LoopObserver(Protocol):
 
 class ControlLoop:
     def __init__(self, device: Device, agent: Learner, task: Task, sensor: GestureSensor | None,
-                 feedback: ExplicitFeedback, classifier: RollClassifier, clock: Clock,
+                 feedback: ExplicitFeedback, classifier: GestureClassifier, clock: Clock,
                  episodes: EpisodeSource, rate_hz: float = 10.0, checkpoint: Path | None = None,
                  on_episode: Callable[[EpisodeRecord], None] | None = None,
                  on_tick: Callable[[dict[str, Any]], None] | None = None,

@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 from ..config import ConfigError, load_settings
 from ..sensing.base import SensorError
 from .errors import EXIT_INTERRUPTED, EXIT_RUNTIME, EXIT_USAGE, RuntimeFailure, UsageError
+from .wiring import DEVICES, SENSORS
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -30,7 +31,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p = sub.add_parser("run", help="run the learner live against a device and a user",
                        description="Learn the user's grip preference online: every tick observe the hand, the "
                                    "gesture and the presses, take one learner step, send one command.")
-    p.add_argument("--device", choices=["sim", "can"], default="sim",
+    p.add_argument("--device", choices=list(DEVICES), default="sim",
                    help="sim: the PyBullet arm (or --arm kinematic); can: a CAN hand (see --interface)")
     p.add_argument("--agent", choices=["siv", "baseline", "nosiv"], default=None,
                    help="feature set: siv [grip, hand state] (default), baseline [grip, object size], nosiv [grip]")
@@ -49,7 +50,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--json", action="store_true", help="print only a machine-readable summary")
     p.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet",
                    help="simulated arm: physics (default) or the light kinematic model")
-    p.add_argument("--sensor", choices=["sim", "leap", "leapc", "serial"], default="sim",
+    p.add_argument("--sensor", choices=["sim", *SENSORS], default="sim",
                    help="gesture source: the simulated user (default), Leap WebSocket, LeapC, serial IMU")
     p.add_argument("--leap-url", help="Leap WebSocket URL (default ws://127.0.0.1:6437/v6.json)")
     p.add_argument("--serial-port", help="serial IMU port (e.g. /dev/ttyACM0, socket://127.0.0.1:7000)")

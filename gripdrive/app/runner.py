@@ -15,7 +15,8 @@ from ..config import Settings
 from ..control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
 from ..devices.base import Device, DeviceError
 from ..learner import Learner, LearnerFileError, learner_class, load
-from ..sensing.base import ExplicitFeedback, GestureSensor, RollClassifier
+from ..sensing.base import ExplicitFeedback, GestureSensor
+from ..sensing.registry import make_classifier
 from ..task import Task
 from .console import dumps, install_signal_handlers, now_iso, settings_dict
 from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
@@ -141,7 +142,7 @@ class Run:
             stack.callback(runlog.close)
             device, sensor, feedback, source, observers = await self.build(stack, clock)
             loop = ControlLoop(device, agent, self.task, sensor, feedback,
-                               RollClassifier.from_settings(settings.classifier), clock, source,
+                               make_classifier(settings.classifier), clock, source,
                                rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
                                on_tick=runlog.write if settings.loop.log_ticks else None, observers=observers)
             main_task = asyncio.current_task()

@@ -8,7 +8,7 @@ bar and (on a CAN hand) the hand's button; the seed's own set-up with ``--device
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from contextlib import AsyncExitStack
 
 from ..clock import Clock
@@ -109,21 +109,23 @@ class PressesToButton:
             self.port.press_button()
 
 
-async def _device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack):  # type: ignore[no-untyped-def]
-    spec = task.spec
-    if args.device == "sim":
-        from sim_devices.device import SimArmDevice
+async def _sim_device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack
+                      ) -> tuple[Device, Callable[[int], None]]:
+    from sim_devices.device import SimArmDevice
 
-        dev = SimArmDevice(spec, seed=args.seed, backend=args.arm,
-                           command_timeout_s=settings.loop.command_timeout_s)
-        await dev.connect()
-        stack.push_async_callback(dev.close)
-        return dev, dev.place_object
+    dev = SimArmDevice(task.spec, seed=args.seed, backend=args.arm, command_timeout_s=settings.loop.command_timeout_s)
+    await dev.connect()
+    stack.push_async_callback(dev.close)
+    return dev, dev.place_object
+
+
+async def _can_device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack
+                      ) -> tuple[Device, Callable[[int], None]]:
     from ..devices.can import CanHand
 
     if args.emulate:
-        await _start_emulator(settings, args, spec, stack)
-    hand = CanHand.from_settings(settings.can, spec)
+        await _start_emulator(settings, args, task.spec, stack)
+    hand = CanHand.from_settings(settings.can, task.spec)
     await hand.connect()
     stack.push_async_callback(hand.close)
     if args.emulate or args.test_port:
@@ -131,6 +133,25 @@ async def _device(settings: Settings, args: argparse.Namespace, task: Task, stac
 
         return hand, EmulatorPort.of(hand).place_object
     return hand, _person_places  # a real hand: the person puts the object in front of it
+
+
+DeviceBuilder = Callable[[Settings, argparse.Namespace, Task, AsyncExitStack],
+                         Awaitable[tuple[Device, Callable[[int], None]]]]
+# ``--device NAME``: a connected device (closed with the stack) and how an object is put in front of it. A new
+# hand driver is its Device subclass plus one line here (python-can's BACKENDS idea); --device lists these.
+DEVICES: dict[str, DeviceBuilder] = {
+    "sim": _sim_device,
+    "can": _can_device,
+}
+
+
+async def _device(settings: Settings, args: argparse.Namespace, task: Task, stack: AsyncExitStack
+                  ) -> tuple[Device, Callable[[int], None]]:
+    try:
+        builder = DEVICES[args.device]
+    except KeyError:
+        raise UsageError(f"--device {args.device}: unknown (known: {', '.join(DEVICES)})") from None
+    return await builder(settings, args, task, stack)
 
 
 async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: AsyncExitStack  # type: ignore[no-untyped-def]
@@ -145,51 +166,74 @@ async def _sensor(settings: Settings, args: argparse.Namespace, user, stack: Asy
 RollFeed = Callable[[], "tuple[float, float] | None"]  # (roll_deg, confidence) of a pretend hand, or no hand
 
 
+async def _leap(settings: Settings, stack: AsyncExitStack, address: str | None, feed: RollFeed | None
+                ) -> GestureSensor:
+    from ..sensing.leap import LeapWebSocketSensor
+
+    hand = settings.sensor.hand
+    url = address
+    if url is None and feed is not None:
+        from sim_devices.leap_server import LeapEmulator
+
+        def leap_source() -> tuple[float, str, float] | None:
+            v = feed()
+            return None if v is None else (wrap_deg(v[0]), hand, v[1])
+
+        emulator = LeapEmulator(leap_source)
+        await emulator.start()
+        stack.push_async_callback(emulator.close)
+        url = emulator.url
+    return LeapWebSocketSensor(url or settings.sensor.leap_url, hand=hand)
+
+
+async def _serial(settings: Settings, stack: AsyncExitStack, address: str | None, feed: RollFeed | None
+                  ) -> GestureSensor:
+    from ..sensing.serial_imu import SerialRollSensor
+
+    port = address
+    if port is None and feed is not None:
+        from sim_devices.serial_imu import SerialImuEmulator
+
+        def imu_source() -> tuple[float, float] | None:
+            v = feed()
+            return None if v is None else (wrap_deg(v[0]), v[1])
+
+        imu = SerialImuEmulator(imu_source)
+        await imu.start()
+        stack.push_async_callback(imu.close)
+        port = imu.url
+    return SerialRollSensor(port or settings.sensor.serial_port, settings.sensor.serial_baudrate,
+                            hand=settings.sensor.hand)
+
+
+async def _leapc(settings: Settings, stack: AsyncExitStack, address: str | None, feed: RollFeed | None
+                 ) -> GestureSensor:
+    from ..sensing.leap import LeapCSensor
+
+    return LeapCSensor(hand=settings.sensor.hand)
+
+
+SensorBuilder = Callable[[Settings, AsyncExitStack, "str | None", "RollFeed | None"], Awaitable[GestureSensor]]
+# ``--sensor NAME`` (besides ``sim``, the simulated user's own hand): an unstarted sensor. A new gesture sensor is
+# its GestureSensor subclass plus one line here. The address is --leap-url / --serial-port, whichever applies.
+SENSORS: dict[str, SensorBuilder] = {
+    "leap": _leap,
+    "serial": _serial,
+    "leapc": _leapc,
+}
+
+
 async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap_url: str | None = None,
                       serial_port: str | None = None, feed: RollFeed | None = None) -> GestureSensor:
     """A started gesture sensor (closed with ``stack``). With no address but a ``feed``, the device's emulator
     serves the feed — Leap v6 over a loopback WebSocket, the serial IMU over TCP — so the real client reads
     it over its real transport."""
-    sensor: GestureSensor
-    hand = settings.sensor.hand
-    if kind == "leap":
-        from ..sensing.leap import LeapWebSocketSensor
-
-        url = leap_url
-        if url is None and feed is not None:
-            from sim_devices.leap_server import LeapEmulator
-
-            def leap_source() -> tuple[float, str, float] | None:
-                v = feed()
-                return None if v is None else (wrap_deg(v[0]), hand, v[1])
-
-            emulator = LeapEmulator(leap_source)
-            await emulator.start()
-            stack.push_async_callback(emulator.close)
-            url = emulator.url
-        sensor = LeapWebSocketSensor(url or settings.sensor.leap_url, hand=hand)
-    elif kind == "serial":
-        from ..sensing.serial_imu import SerialRollSensor
-
-        port = serial_port
-        if port is None and feed is not None:
-            from sim_devices.serial_imu import SerialImuEmulator
-
-            def imu_source() -> tuple[float, float] | None:
-                v = feed()
-                return None if v is None else (wrap_deg(v[0]), v[1])
-
-            imu = SerialImuEmulator(imu_source)
-            await imu.start()
-            stack.push_async_callback(imu.close)
-            port = imu.url
-        sensor = SerialRollSensor(port or settings.sensor.serial_port, settings.sensor.serial_baudrate, hand=hand)
-    elif kind == "leapc":
-        from ..sensing.leap import LeapCSensor
-
-        sensor = LeapCSensor(hand=hand)
-    else:
-        raise UsageError(f"--sensor {kind}: unknown")
+    try:
+        builder = SENSORS[kind]
+    except KeyError:
+        raise UsageError(f"--sensor {kind}: unknown (known: sim, {', '.join(SENSORS)})") from None
+    address = leap_url if kind.startswith("leap") else serial_port
+    sensor = await builder(settings, stack, address, feed)
     await sensor.start()
     stack.push_async_callback(sensor.close)
     return sensor

@@ -3,6 +3,7 @@
 from .base import (
     CombinedFeedback,
     ExplicitFeedback,
+    GestureClassifier,
     GestureSensor,
     HandSample,
     HandState,
@@ -13,5 +14,5 @@ from .base import (
     wrap_deg,
 )
 
-__all__ = ["CombinedFeedback", "ExplicitFeedback", "GestureSensor", "HandSample", "HandState", "Press",
-           "PressQueue", "RollClassifier", "SensorError", "wrap_deg"]
+__all__ = ["CombinedFeedback", "ExplicitFeedback", "GestureClassifier", "GestureSensor", "HandSample", "HandState",
+           "Press", "PressQueue", "RollClassifier", "SensorError", "wrap_deg"]

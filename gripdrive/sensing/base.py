@@ -14,7 +14,7 @@ import time
 from abc import ABC, abstractmethod
 from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, Protocol
 
 Hand = Literal["left", "right"]
 
@@ -56,9 +56,23 @@ def _inside(angle: float, lo: float, hi: float) -> bool:
     return 0.0 < (angle - lo) % 360.0 < (hi - lo) % 360.0
 
 
+class GestureClassifier(Protocol):
+    """The gesture seam: a sensor's latest sample → the user's verdict.
+
+    ``classify(sample, now)`` gets the newest sample of the gesture sensor (None: nothing, or no hand in view)
+    and the loop's time, once per tick, and returns UP (approval), DOWN (disapproval) or UNKNOWN — also for a
+    stale, low-confidence or unreadable sample: UNKNOWN is the learner's "no information", never a guess. It
+    may keep state between ticks (hysteresis). ``RollClassifier`` (a hand roll from a Leap or an IMU) is one;
+    a classifier of EMG patterns or IMU gestures is one new class taking its sensor's samples, plus one line in
+    ``CLASSIFIERS`` (gripdrive.sensing.registry), chosen by ``[classifier] kind``.
+    """
+
+    def classify(self, sample: Any, now: float) -> HandState: ...
+
+
 @dataclass
 class RollClassifier:
-    """Roll → HandState with hysteresis, a confidence floor and staleness."""
+    """Roll → HandState with hysteresis, a confidence floor and staleness (a GestureClassifier)."""
 
     up_min_deg: float = -135.0
     up_max_deg: float = -45.0
