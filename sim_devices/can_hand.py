@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import can
 
 from gripdrive.devices.base import Command, CommandKind, CommandRejected, DeviceFault, Direction, Fault
+from gripdrive.devices.can import OPCODES
 from gripdrive.protocol import (
     GRIP_NONE,
     PROTOCOL_VERSION,
@@ -50,8 +51,7 @@ FAULT_BITS = {FaultCode.ESTOP: Fault.ESTOP, FaultCode.WATCHDOG: Fault.WATCHDOG,
               FaultCode.OVERCURRENT: Fault.OVERCURRENT, FaultCode.COLLISION: Fault.COLLISION,
               FaultCode.BUS_OFF: Fault.BUS_OFF, FaultCode.INTERNAL: Fault.INTERNAL,
               FaultCode.POSITION: Fault.POSITION}
-MOTION_OPCODES = {Opcode.SELECT_GRIP: CommandKind.SELECT_GRIP, Opcode.STEP: CommandKind.STEP,
-                  Opcode.GRASP: CommandKind.GRASP, Opcode.RELEASE: CommandKind.RELEASE, Opcode.HOME: CommandKind.HOME}
+COMMAND_OF = {op: kind for kind, op in OPCODES.items()}  # the host's mapping, read the other way
 
 
 @dataclass
@@ -316,7 +316,7 @@ class FirmwareEmulator:
             return Result.OK
         if self.state is not NodeState.OPERATIONAL:
             return Result.NOT_OPERATIONAL
-        kind = MOTION_OPCODES[op]
+        kind = COMMAND_OF[op]
         if kind is CommandKind.SELECT_GRIP and not 0 <= arg < self.spec.n_grips:
             return Result.BAD_ARGUMENT
         if kind is CommandKind.STEP and arg not in (int(Direction.TOWARD_OBJECT), int(Direction.TOWARD_STATION)):

@@ -61,6 +61,7 @@ log = logging.getLogger(__name__)
 SEND_TIMEOUT_S = 0.05
 TX_FAILURES_FOR_BUS_OFF = 3
 
+# The one mapping between the Device's commands and the protocol's opcodes; the emulator reads it inverted.
 OPCODES = {CommandKind.SELECT_GRIP: Opcode.SELECT_GRIP, CommandKind.STEP: Opcode.STEP,
            CommandKind.GRASP: Opcode.GRASP, CommandKind.RELEASE: Opcode.RELEASE, CommandKind.STOP: Opcode.STOP,
            CommandKind.HOME: Opcode.HOME}
