@@ -276,3 +276,10 @@ def test_presses_in_an_aborted_episode_count_in_the_total():
     records = [EpisodeRecord(0, 0, 1, 1, 6, 0, 0.0, "grasped", 1), EpisodeRecord(1, 0, 1, 1, 9, 2, -2.0, "aborted", 1)]
     s = summarize(records)
     assert s["total_presses"] == 2 and s["aborted"] == 1 and s["total_steps"] == 6
+
+
+@pytest.mark.parametrize("flag", ["--features", "--agent"])  # --agent: the deprecated old name
+def test_features_flag_and_its_old_name_choose_the_feature_set(flag):
+    out = run_cli("run", "--arm", "kinematic", flag, "baseline", "--fast", "--episodes", "1", "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["agent"] == "baseline"

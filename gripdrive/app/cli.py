@@ -33,8 +33,11 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                                    "gesture and the presses, take one learner step, send one command.")
     p.add_argument("--device", choices=list(DEVICES), default="sim",
                    help="sim: the PyBullet arm (or --arm kinematic); can: a CAN hand (see --interface)")
-    p.add_argument("--agent", choices=["siv", "baseline", "nosiv"], default=None,
-                   help="feature set: siv [grip, hand state] (default), baseline [grip, object size], nosiv [grip]")
+    p.add_argument("--features", choices=["siv", "baseline", "nosiv"], default=None,
+                   help="what the learner sees: siv [grip, gesture] (default), baseline [grip, object size], "
+                        "nosiv [grip]; each with the product's context")
+    p.add_argument("--agent", dest="features", choices=["siv", "baseline", "nosiv"], default=None,
+                   help="the old name of --features (deprecated; kept for one version)")
     p.add_argument("--episodes", type=positive_int, default=30, help="episodes to run (default 30)")
     speed = p.add_mutually_exclusive_group()
     speed.add_argument("--realtime", dest="fast", action="store_false", default=False,
@@ -83,8 +86,8 @@ def positive_int(text: str) -> int:
 
 def run_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     out: dict[str, dict[str, Any]] = {}
-    if args.agent:
-        out.setdefault("learner", {})["features"] = args.agent
+    if args.features:
+        out.setdefault("learner", {})["features"] = args.features
     for flag, section, key in (("interface", "can", "interface"), ("channel", "can", "channel"),
                                ("node_id", "can", "node_id"), ("leap_url", "sensor", "leap_url"),
                                ("serial_port", "sensor", "serial_port")):

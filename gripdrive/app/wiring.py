@@ -60,7 +60,7 @@ async def _build_for_a_person(settings: Settings, args: argparse.Namespace, task
         raise UsageError("--user real needs a real gesture sensor: --sensor leap, leapc or serial")
     if settings.learner.features == "baseline":
         raise UsageError("the baseline agent needs the object's size, which only a simulation knows here; "
-                         "with a real user use --agent siv or nosiv")
+                         "with a real user use --features siv or nosiv")
     device, place = await _device(settings, args, task, stack)
     sensor = await open_sensor(args.sensor, settings, stack, args.leap_url, args.serial_port)
     presses: list[ExplicitFeedback] = [await _space_bar(stack)]
