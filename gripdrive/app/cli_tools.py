@@ -1,4 +1,4 @@
-"""Sub-commands beyond ``run``; each registers its parser here and loads its code only when it runs."""
+"""Sub-commands beyond ``run``: each adds its parser (importing its module when the parser is built)."""
 
 from __future__ import annotations
 

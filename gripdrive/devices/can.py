@@ -106,6 +106,9 @@ class CanHand(Device):
         self.lost_at: float | None = None
         self._link_ok = asyncio.Event()
         self._version_seen = asyncio.Event()
+        # What each device frame does here (frames of other kinds are not for a host, §2).
+        self._handlers = {Kind.ACK: self._on_ack, Kind.STATUS: self._on_status, Kind.HEARTBEAT: self._on_heartbeat,
+                          Kind.VERSION: self._on_version, Kind.BUTTON: self._on_button, Kind.FAULT: self._on_fault}
 
     @classmethod
     def from_settings(cls, settings: Any, spec: TaskSpec) -> CanHand:
@@ -298,7 +301,7 @@ class CanHand(Device):
             return
         if frame is None:
             return
-        handler = getattr(self, f"_on_{frame.kind.value}", None)
+        handler = self._handlers.get(frame.kind)
         if handler is not None:
             handler(frame)
 
