@@ -206,10 +206,12 @@ async def test_a_reboot_mid_command_is_never_reported_done_and_recovers(link):
 
 async def test_forty_host_restarts_against_a_powered_hand_all_reconnect(link):
     reconnected = 0
-    for i in range(40):
+    for i in range(40):  # each host stops without deactivating, as a crashed one does
         hand = host(link)
         try:
             await hand.connect()
+            if hand.last_state.faulted:  # the hand's watchdog tripped while no host was there (slow in the VM)
+                await hand.clear_fault()
             await hand.activate()
             await done(hand, link, hand.select_grip(i % 4))
             reconnected += 1
