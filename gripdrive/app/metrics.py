@@ -18,6 +18,14 @@ class EpisodeLike(Protocol):
     def correct(self) -> bool | None: ...
 
 
+def episode_row(r: Any, spec: Any) -> dict[str, Any]:
+    """One episode record (control.EpisodeRecord) as the run log and the experiments write it."""
+    return {"episode": r.episode, "object": r.object_class, "object_size_mm": spec.object_sizes_mm[r.object_class],
+            "preferred_grip": r.preferred_grip, "final_grip": r.final_grip, "correct": r.correct,
+            "steps": r.steps, "presses": r.presses, "reward": r.reward, "outcome": r.outcome,
+            "approaches": r.approaches}
+
+
 def episodes_to_learn(met: Sequence[bool], run: int = 3) -> int | None:
     """The episode (1-based) by which the user's preference is met: the last of the first ``run`` episodes
     in a row that ``met`` it (completed with the wanted grip and no press). None if it never was."""

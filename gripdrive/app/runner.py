@@ -20,7 +20,7 @@ from ..sensing.registry import make_classifier
 from ..task import Task
 from .console import dumps, install_signal_handlers, now_iso, settings_dict
 from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
-from .metrics import summarize
+from .metrics import episode_row, summarize
 from .runlog import SCHEMA_VERSION, RunLog
 
 log = logging.getLogger(__name__)
@@ -129,11 +129,7 @@ class Run:
 
         def on_episode(r: EpisodeRecord) -> None:
             runlog.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
-                          "episode": r.episode, "object": r.object_class,
-                          "object_size_mm": spec.object_sizes_mm[r.object_class],
-                          "preferred_grip": r.preferred_grip, "final_grip": r.final_grip, "correct": r.correct,
-                          "steps": r.steps, "presses": r.presses, "reward": r.reward, "outcome": r.outcome,
-                          "approaches": r.approaches})
+                          **episode_row(r, spec)})
             runlog.flush()
             progress.episode(r)
 

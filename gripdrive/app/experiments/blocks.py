@@ -13,6 +13,7 @@ from ...control import ControlLoop
 from ...learner import make_learner
 from ...sensing.base import RollClassifier
 from ...task import Task, TaskSpec
+from ..metrics import episode_row
 
 OUTCOME_FIELDS = ("study", "variant", "user", "run", "agent", "order", "episode", "object", "object_size_mm",
                   "preferred_grip", "final_grip", "correct", "steps", "presses", "reward", "outcome", "approaches",
@@ -62,10 +63,8 @@ async def _run(block: Block) -> list[dict[str, Any]]:
     rows = []
     for r in records:
         rows.append({"study": block.study, "variant": block.variant, "user": block.user, "run": block.run,
-                     "agent": block.agent, "order": block.order, "episode": r.episode + 1, "object": r.object_class,
-                     "object_size_mm": spec.object_sizes_mm[r.object_class], "preferred_grip": r.preferred_grip,
-                     "final_grip": r.final_grip, "correct": r.correct, "steps": r.steps, "presses": r.presses,
-                     "reward": r.reward, "outcome": r.outcome, "approaches": r.approaches,
+                     "agent": block.agent, "order": block.order, **episode_row(r, spec),
+                     "episode": r.episode + 1,  # studies count episodes from 1
                      "optimum_steps": spec.optimum_steps})
     return rows
 
