@@ -10,10 +10,12 @@ import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AliasChoices, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig, learner_class
 from .learner.features import CONTEXT_FIELDS
+from .protocol import ACK_RETRIES, ACK_TIMEOUT_S, HOST_SUPERVISION_S
+from .protocol.schema import MAX_NODE
 from .sensing.registry import CLASSIFIERS
 from .task import TaskSpec
 
@@ -160,10 +162,14 @@ class CanSettings(_Section):
     interface: str = "socketcan"
     channel: str = "vcan0"
     bitrate: Literal[500_000, 1_000_000] = 1_000_000
-    node_id: int = Field(1, ge=1, le=15)
-    command_timeout_s: PositiveFloat = 0.05
-    retries: int = Field(3, ge=0, le=10)
-    heartbeat_timeout_s: PositiveFloat = 0.25
+    node_id: int = Field(1, ge=1, le=MAX_NODE)
+    ack_timeout_s: PositiveFloat = Field(ACK_TIMEOUT_S, validation_alias=AliasChoices("ack_timeout_s",
+                                                                                      "command_timeout_s"),
+                                         description="wait for an ACK this long per try, then repeat "
+                                                     "(command_timeout_s: its old, deprecated name)")
+    retries: int = Field(ACK_RETRIES, ge=0, le=10, description="repeats of a command after the first try")
+    heartbeat_timeout_s: PositiveFloat = Field(HOST_SUPERVISION_S,
+                                               description="no HEARTBEAT for this long: the hand is lost")
 
 
 class SensorSettings(_Section):

@@ -25,8 +25,12 @@ import can
 from gripdrive.devices.base import Command, CommandKind, CommandRejected, DeviceFault, Direction, Fault
 from gripdrive.devices.can import OPCODES
 from gripdrive.protocol import (
+    BOOT_MIN_S,
+    DEVICE_WATCHDOG_S,
     GRIP_NONE,
+    HEARTBEAT_PERIOD_S,
     PROTOCOL_VERSION,
+    STATUS_PERIOD_S,
     Decoder,
     Encoder,
     FaultCode,
@@ -51,6 +55,10 @@ FAULT_BITS = {FaultCode.ESTOP: Fault.ESTOP, FaultCode.WATCHDOG: Fault.WATCHDOG,
               FaultCode.OVERCURRENT: Fault.OVERCURRENT, FaultCode.COLLISION: Fault.COLLISION,
               FaultCode.BUS_OFF: Fault.BUS_OFF, FaultCode.INTERNAL: Fault.INTERNAL,
               FaultCode.POSITION: Fault.POSITION}
+# §7: no later than DEVICE_WATCHDOG_S after the last host frame; the margin is for the emulator's own wake-up
+# lateness under load (measured: benchmarks/can_faults.py).
+WATCHDOG_FIRES_S = DEVICE_WATCHDOG_S - 0.05
+
 COMMAND_OF = {op: kind for kind, op in OPCODES.items()}  # the host's mapping, read the other way
 
 
@@ -74,8 +82,8 @@ def _next_slot(deadline: float, period: float, now: float) -> float:
 
 class FirmwareEmulator:
     def __init__(self, bus: can.BusABC, node: int = 1, spec: TaskSpec | None = None, arm: str = "kinematic",
-                 seed: int = 0, status_hz: float = 20.0, heartbeat_hz: float = 10.0, watchdog_s: float = 0.25,
-                 boot_s: float = 0.5) -> None:
+                 seed: int = 0, status_hz: float = 1 / STATUS_PERIOD_S, heartbeat_hz: float = 1 / HEARTBEAT_PERIOD_S,
+                 watchdog_s: float = WATCHDOG_FIRES_S, boot_s: float = BOOT_MIN_S) -> None:
         self.bus, self.node = bus, node
         self.spec = spec or TaskSpec()
         self.hand = SimHand(self.spec, make_arm(self.spec, arm, seed))

@@ -46,3 +46,12 @@ def test_unreadable_toml_is_a_config_error(tmp_path):
     p.write_text("[learner\n")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_settings(p)
+
+
+def test_the_per_try_ack_timeout_is_named_for_what_it_is_and_the_old_name_still_loads(tmp_path):
+    from gripdrive.protocol import ACK_TIMEOUT_S
+
+    assert load_settings(None).can.ack_timeout_s == ACK_TIMEOUT_S
+    p = tmp_path / "old.toml"
+    p.write_text("[can]\ncommand_timeout_s = 0.08\n")
+    assert load_settings(p).can.ack_timeout_s == 0.08

@@ -25,7 +25,11 @@ from typing import Any
 import can
 
 from ..protocol import (
+    ACK_RETRIES,
+    ACK_TIMEOUT_S,
     GRIP_NONE,
+    HEARTBEAT_PERIOD_S,
+    HOST_SUPERVISION_S,
     PROTOCOL_VERSION,
     Decoder,
     Encoder,
@@ -69,8 +73,9 @@ OPCODES = {CommandKind.SELECT_GRIP: Opcode.SELECT_GRIP, CommandKind.STEP: Opcode
 
 class CanHand(Device):
     def __init__(self, spec: TaskSpec, interface: str = "socketcan", channel: str = "vcan0",
-                 bitrate: int = 1_000_000, node: int = 1, ack_timeout_s: float = 0.05, retries: int = 3,
-                 heartbeat_timeout_s: float = 0.25, host_heartbeat_s: float = 0.1, command_timeout_s: float = 1.0,
+                 bitrate: int = 1_000_000, node: int = 1, ack_timeout_s: float = ACK_TIMEOUT_S,
+                 retries: int = ACK_RETRIES, heartbeat_timeout_s: float = HOST_SUPERVISION_S,
+                 host_heartbeat_s: float = HEARTBEAT_PERIOD_S, command_timeout_s: float = 1.0,
                  bus: can.BusABC | None = None) -> None:
         super().__init__(command_timeout_s, connect_timeout_s=max(2.0, 4 * command_timeout_s))
         self.spec = spec
@@ -114,7 +119,7 @@ class CanHand(Device):
     def from_settings(cls, settings: Any, spec: TaskSpec) -> CanHand:
         """From a ``[can]`` settings section (gripdrive.config.CanSettings)."""
         return cls(spec, settings.interface, settings.channel, settings.bitrate, settings.node_id,
-                   ack_timeout_s=settings.command_timeout_s, retries=settings.retries,
+                   ack_timeout_s=settings.ack_timeout_s, retries=settings.retries,
                    heartbeat_timeout_s=settings.heartbeat_timeout_s)
 
     # ----- Device hooks ---------------------------------------------------------------------------------------

@@ -16,6 +16,16 @@ COUNTER_BITS = (0, 4)  # start bit, length
 CRC_BYTE = 7
 MAX_NODE = 15
 
+# Timing (firmware_protocol.md §6, §7): one place for the host, its settings and the emulator.
+ACK_TIMEOUT_S = 0.05  # per try; then the same seq again
+ACK_RETRIES = 3  # repeats after the first try (4 frames in all)
+HEARTBEAT_PERIOD_S = 0.1  # HEARTBEAT and HOST_HEARTBEAT
+STATUS_PERIOD_S = 0.05
+HOST_SUPERVISION_S = 0.25  # no HEARTBEAT for this long: the host declares the hand lost
+DEVICE_WATCHDOG_S = 0.3  # no valid host frame for this long: the device stops (at the latest)
+BOOT_MIN_S = 0.5
+BITRATES = (500_000, 1_000_000)
+
 
 class Kind(enum.Enum):
     FAULT = "fault"
