@@ -16,6 +16,7 @@ from .learner import PRODUCT_LEARNER, PRODUCT_STEP_REWARD, AgentConfig, learner_
 from .learner.features import CONTEXT_FIELDS
 from .protocol import ACK_RETRIES, ACK_TIMEOUT_S, HOST_SUPERVISION_S
 from .protocol.schema import MAX_NODE
+from .sensing.base import RollClassifier
 from .sensing.registry import CLASSIFIERS
 from .task import TaskSpec
 
@@ -31,18 +32,23 @@ class _Section(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
+_TASK = TaskSpec()  # the defaults are the runtime dataclasses', typed once there
+_ROLL = RollClassifier()
+
+
 class TaskSettings(_Section):
-    grip_widths_mm: list[PositiveFloat] = Field(default=[30.0, 50.0, 70.0, 90.0], min_length=1,
+    grip_widths_mm: list[PositiveFloat] = Field(default=list(_TASK.grip_widths_mm), min_length=1,
                                                 description="preset opening of each grip, mm")
-    grip_stroke_mm: PositiveFloat = Field(45.0, description="how far a grip closes from its opening, mm")
-    object_sizes_mm: list[PositiveFloat] = Field(default=[40.0, 80.0], min_length=1,
+    grip_stroke_mm: PositiveFloat = Field(_TASK.grip_stroke_mm, description="how far a grip closes from its "
+                                                                            "opening, mm")
+    object_sizes_mm: list[PositiveFloat] = Field(default=list(_TASK.object_sizes_mm), min_length=1,
                                                  description="width of each object class, mm")
-    positions: int = Field(5, ge=1, le=100, description="steps from the station to the object")
-    press_reward: float = Field(-1.0, le=0, description="reward per explicit press")
+    positions: int = Field(_TASK.positions, ge=1, le=100, description="steps from the station to the object")
+    press_reward: float = Field(_TASK.press_reward, le=0, description="reward per explicit press")
     step_reward: float = Field(PRODUCT_STEP_REWARD, le=0,
                                description="reward per tick (the product's step cost; 0 in the seed)")
-    completion_reward: float = 0.0
-    max_steps: int = Field(100, ge=1, description="ticks before an episode is truncated")
+    completion_reward: float = _TASK.completion_reward
+    max_steps: int = Field(_TASK.max_steps, ge=1, description="ticks before an episode is truncated")
 
     def spec(self) -> TaskSpec:
         return TaskSpec(tuple(self.grip_widths_mm), self.grip_stroke_mm, tuple(self.object_sizes_mm),
@@ -101,13 +107,13 @@ class ClassifierSettings(_Section):
     """Hand roll → thumbs up / down. Defaults: right hand, Leap convention (thumbs up at -90°)."""
 
     kind: str = Field("roll", description="which gesture classifier (gripdrive.sensing.registry)")
-    up_min_deg: float = Field(-135.0, ge=-180, le=180)
-    up_max_deg: float = Field(-45.0, ge=-180, le=180)
-    down_min_deg: float = Field(45.0, ge=-180, le=180)
-    down_max_deg: float = Field(135.0, ge=-180, le=180)
-    hysteresis_deg: float = Field(10.0, ge=0, le=45)
-    min_confidence: float = Field(0.3, ge=0, le=1)
-    stale_after_s: PositiveFloat = Field(0.25, description="no fresh sample for this long → UNKNOWN")
+    up_min_deg: float = Field(_ROLL.up_min_deg, ge=-180, le=180)
+    up_max_deg: float = Field(_ROLL.up_max_deg, ge=-180, le=180)
+    down_min_deg: float = Field(_ROLL.down_min_deg, ge=-180, le=180)
+    down_max_deg: float = Field(_ROLL.down_max_deg, ge=-180, le=180)
+    hysteresis_deg: float = Field(_ROLL.hysteresis_deg, ge=0, le=45)
+    min_confidence: float = Field(_ROLL.min_confidence, ge=0, le=1)
+    stale_after_s: PositiveFloat = Field(_ROLL.stale_after_s, description="no fresh sample for this long → UNKNOWN")
 
     @model_validator(mode="after")
     def _ordered(self) -> ClassifierSettings:

@@ -41,6 +41,7 @@ import random
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from gripdrive.config import UserSettings
 from gripdrive.devices.base import DeviceState, GraspState
 from gripdrive.sensing.base import ExplicitFeedback, GestureSensor, HandSample, Press
 from gripdrive.task import TaskSpec
@@ -50,21 +51,24 @@ ROLL_DOWN_DEG = 90.0
 ROLL_FLAT_DEG = 0.0
 
 
+_SETTINGS = UserSettings()  # the defaults are typed once, in the [user] settings
+
+
 @dataclass(frozen=True)
 class UserProfile:
-    gesture_delay_ticks: tuple[int, int] = (1, 3)
-    press_delay_ticks: tuple[int, int] = (2, 4)
-    gesture_error_rate: float = 0.05
-    dropout_rate: float = 0.02
-    roll_noise_deg: float = 8.0
-    press_miss_rate: float = 0.0
-    change_at_episode: int | None = None
+    gesture_delay_ticks: tuple[int, int] = _SETTINGS.gesture_delay_ticks
+    press_delay_ticks: tuple[int, int] = _SETTINGS.press_delay_ticks
+    gesture_error_rate: float = _SETTINGS.gesture_error_rate
+    dropout_rate: float = _SETTINGS.dropout_rate
+    roll_noise_deg: float = _SETTINGS.roll_noise_deg
+    press_miss_rate: float = _SETTINGS.press_miss_rate
+    change_at_episode: int | None = _SETTINGS.change_at_episode
     changed_preference: tuple[int, ...] | None = None
-    press_after_failed_grasp: bool = True
-    patience_ticks: int = 30  # 3 s at 10 Hz; 0: never impatient (the first build)
-    gesture_flip_rate: float = 0.05
-    gesture_flip_ticks: tuple[int, int] = (1, 2)
-    rest_at_episode_start: bool = True
+    press_after_failed_grasp: bool = _SETTINGS.press_after_failed_grasp
+    patience_ticks: int = _SETTINGS.patience_ticks  # 3 s at 10 Hz; 0: never impatient (the first build)
+    gesture_flip_rate: float = _SETTINGS.gesture_flip_rate
+    gesture_flip_ticks: tuple[int, int] = _SETTINGS.gesture_flip_ticks
+    rest_at_episode_start: bool = _SETTINGS.rest_at_episode_start
 
     # The behaviours added after the first build, switched off: the first build's user, tick for tick.
     FIRST_BUILD = (("press_after_failed_grasp", False), ("patience_ticks", 0), ("gesture_flip_rate", 0.0),
