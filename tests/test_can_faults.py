@@ -2,6 +2,7 @@
 hand applied (issue 11). Host and emulated firmware on a python-can ``virtual`` bus, with a spy on it."""
 
 import asyncio
+import time
 
 import can
 import pytest
@@ -215,3 +216,36 @@ async def test_a_device_frame_cannot_set_the_hosts_comm_lost():
         hand._on_status(dec.decode(can_id, data))
         hand._publish()
         assert not hand.last_state.faults & Fault.COMM_LOST
+
+
+async def test_in_progress_the_host_waits_for_the_final_ack_without_repeats_and_reports_done_only_then():
+    """§6: a device that answered IN_PROGRESS sends the final ACK when done; the host neither repeats the seq
+    nor reports the command done meanwhile. The emulator is scripted here to take 150 ms over HOME."""
+    async with hand_and_emulator(channel="gd-in-progress", ack_timeout_s=0.05, retries=3) as (hand, emu):
+        spy = Spy("gd-in-progress")
+        await hand.connect()
+        await hand.activate()
+        await hand.select_grip(1)
+        await hand.step(Direction.TOWARD_OBJECT)
+        loop = asyncio.get_running_loop()
+        real = emu._command
+
+        def slow_home(frame):
+            if Opcode(frame["opcode"]) is Opcode.HOME and emu.last_seq != frame["seq"]:
+                emu._ack(frame["seq"], Opcode.HOME, Result.IN_PROGRESS, remember=False)
+                loop.call_later(0.15, real, frame)  # done later: applied, then the final ACK
+                return
+            real(frame)
+
+        emu._command = slow_home
+        t0 = time.monotonic()
+        try:
+            state = await hand.home()
+        finally:
+            spy.close()
+        assert time.monotonic() - t0 >= 0.15, "reported done before the final ACK"
+        assert state.position == 0
+        home_frames = [c for c in spy.commands if c[1] is Opcode.HOME]
+        assert len(home_frames) == 1, "no repeat of the seq while it was in progress"
+        results = [r[2] for r in spy.results if r[1] is Opcode.HOME]
+        assert results == [Result.IN_PROGRESS, Result.OK]
