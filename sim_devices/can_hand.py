@@ -27,7 +27,6 @@ from gripdrive.devices.can import OPCODES
 from gripdrive.protocol import (
     BOOT_MIN_S,
     DEVICE_WATCHDOG_S,
-    GRIP_NONE,
     HEARTBEAT_PERIOD_S,
     PROTOCOL_VERSION,
     STATUS_PERIOD_S,
@@ -43,6 +42,7 @@ from gripdrive.protocol import (
     ProtocolError,
     Result,
     SimOp,
+    grip_to_wire,
 )
 from gripdrive.task import TaskSpec
 
@@ -224,7 +224,7 @@ class FirmwareEmulator:
     def _send_status(self) -> None:
         h = self.hand
         self._send(Kind.STATUS, state=int(self.state), position=h.position,
-                   grip=GRIP_NONE if h.grip is None else h.grip, motion=int(Motion.IDLE), grasp=int(h.grasp_state),
+                   grip=grip_to_wire(h.grip), motion=int(Motion.IDLE), grasp=int(h.grasp_state),
                    faults=int(h.faults), last_seq=self.last_seq or 0)
 
     def _send_version(self) -> None:
@@ -340,7 +340,7 @@ class FirmwareEmulator:
     def _ack(self, seq: int, op: Opcode, result: Result, remember: bool = True) -> None:
         h = self.hand
         values = {"seq": seq, "opcode": int(op), "result": int(result), "position": h.position,
-                  "grip": GRIP_NONE if h.grip is None else h.grip, "grasp": int(h.grasp_state)}
+                  "grip": grip_to_wire(h.grip), "grasp": int(h.grasp_state)}
         self._send(Kind.ACK, **values)
         if remember:
             self.last_ack = values

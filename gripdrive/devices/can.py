@@ -27,7 +27,6 @@ import can
 from ..protocol import (
     ACK_RETRIES,
     ACK_TIMEOUT_S,
-    GRIP_NONE,
     HEARTBEAT_PERIOD_S,
     HOST_SUPERVISION_S,
     PROTOCOL_VERSION,
@@ -40,6 +39,7 @@ from ..protocol import (
     Opcode,
     ProtocolError,
     Result,
+    grip_from_wire,
 )
 from ..sensing.base import PressQueue
 from ..task import TaskSpec
@@ -435,7 +435,7 @@ class CanHand(Device):
         faults = device_faults | self._host_faults | extra
         if s is None:
             return DeviceState(faults=faults)
-        grip = None if s["grip"] == GRIP_NONE else s["grip"]
+        grip = grip_from_wire(s["grip"])
         return DeviceState(position=s["position"], grip=grip, moving=s["motion"] != 0,
                            grasp=GraspState(s["grasp"]), faults=faults)
 

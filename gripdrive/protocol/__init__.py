@@ -36,6 +36,8 @@ from .schema import (
     Result,
     SimOp,
     frame_id,
+    grip_from_wire,
+    grip_to_wire,
     split_id,
 )
 
@@ -72,6 +74,8 @@ __all__ = [
     "WrongSequence",
     "crc8_j1850",
     "frame_id",
+    "grip_from_wire",
+    "grip_to_wire",
     "pack",
     "split_id",
 ]

@@ -116,6 +116,15 @@ class SimOp(enum.IntEnum):
 GRIP_NONE = 0xFF
 
 
+def grip_to_wire(grip: int | None) -> int:
+    """A grip index, or None for no grip, as the frames carry it."""
+    return GRIP_NONE if grip is None else grip
+
+
+def grip_from_wire(value: int) -> int | None:
+    return None if value == GRIP_NONE else value
+
+
 @dataclass(frozen=True)
 class Field:
     name: str
