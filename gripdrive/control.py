@@ -123,6 +123,13 @@ class LoopObserver(Protocol):
 
 
 class ControlLoop:
+    """The 10 Hz loop (see the module docstring): ``run(n)`` drives ``device`` for ``n`` episodes, one
+    observe → learn → act per tick, and returns the episode records. ``sensor`` (None: no gesture) is read
+    through ``classifier``; ``feedback`` gives the presses; ``episodes`` says which object comes next;
+    ``checkpoint`` is saved atomically after every finished episode and at a clean end; ``observers`` see the
+    hand after each command (the simulated user watches this way). Raises DeviceError when the device does not
+    recover within ``recover_s`` seconds of real time."""
+
     def __init__(self, device: Device, agent: Learner, task: Task, sensor: GestureSensor | None,
                  feedback: ExplicitFeedback, classifier: GestureClassifier, clock: Clock,
                  episodes: EpisodeSource, rate_hz: float = 10.0, checkpoint: Path | None = None,

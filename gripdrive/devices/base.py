@@ -81,6 +81,9 @@ class Command:
 
 @dataclass(frozen=True)
 class Capabilities:
+    """What a connected device offers: its grips (opening of each, mm), its travel (0 = the station, K = the
+    object) and a name for logs."""
+
     grip_widths_mm: tuple[float, ...]
     positions: int  # K: the object is at position K, the station at 0
     name: str = "device"
@@ -92,6 +95,9 @@ class Capabilities:
 
 @dataclass(frozen=True)
 class DeviceState:
+    """One snapshot of the hand: where it is (0..K), the grip selected (None: none yet), whether it moves, the
+    outcome of the last grasp, the latched faults (device and host side) and when it was taken (monotonic)."""
+
     position: int = 0
     grip: int | None = None
     moving: bool = False
@@ -236,24 +242,30 @@ class Device(ABC):
 
     # ----- commands -------------------------------------------------------------------------------------
     async def select_grip(self, grip: int) -> DeviceState:
+        """Preset grip ``grip`` (at the station only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         if not 0 <= grip < self.capabilities.n_grips:
             raise CommandRejected(f"grip {grip} outside 0..{self.capabilities.n_grips - 1}")
         return await self.command(Command(CommandKind.SELECT_GRIP, grip))
 
     async def step(self, direction: Direction) -> DeviceState:
+        """One step toward the object or the station; reaching the object grasps. Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.STEP, int(direction)))
 
     async def grasp(self) -> DeviceState:
+        """Close the grip on the object (at the object only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.GRASP))
 
     async def release(self) -> DeviceState:
+        """Open the hand. Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.RELEASE))
 
     async def home(self) -> DeviceState:
+        """Open the hand and return to the station (between episodes). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.HOME))
 
     async def stop(self) -> DeviceState:
-        """Stop all motion. Always allowed while connected, fault or not."""
+        """Stop all motion. Always allowed while connected, fault or not. Raises NotActiveError (not connected),
+        CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.STOP))
 
     async def clear_fault(self) -> DeviceState:

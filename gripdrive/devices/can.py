@@ -72,6 +72,15 @@ OPCODES = {CommandKind.SELECT_GRIP: Opcode.SELECT_GRIP, CommandKind.STEP: Opcode
 
 
 class CanHand(Device):
+    """A prosthetic hand on a CAN bus, speaking firmware_protocol.md as the host (see the module docstring).
+
+    ``interface``/``channel``/``bitrate``: the python-can bus (or pass ``bus``); ``node``: the hand's node id.
+    ``ack_timeout_s`` and ``retries``: per try, then the same seq again; ``heartbeat_timeout_s``: host
+    supervision; ``command_timeout_s``: the bound on a whole command (IN_PROGRESS included). Every Device method
+    raises as the Device base says; a restart of the hand, a lost link, a bus-off or a latched fault make motion
+    commands raise until ``clear_fault()`` and ``activate()``. ``button`` is the hand's own press queue.
+    """
+
     def __init__(self, spec: TaskSpec, interface: str = "socketcan", channel: str = "vcan0",
                  bitrate: int = 1_000_000, node: int = 1, ack_timeout_s: float = ACK_TIMEOUT_S,
                  retries: int = ACK_RETRIES, heartbeat_timeout_s: float = HOST_SUPERVISION_S,

@@ -231,9 +231,12 @@ class SarsaAgent:
         return x
 
     def q_values(self, obs: Mapping[str, float]) -> np.ndarray:
+        """Q(obs, a) for every action a (also those a mask would forbid), as learned so far."""
         return np.array(self._q_all(self.active_features(obs)))
 
     def greedy_action(self, obs: Mapping[str, float], mask: Sequence[bool] | Sequence[int]) -> int:
+        """The allowed action of highest Q in ``obs`` (ties at random with the agent's rng): what it would do
+        without exploring. Raises ValueError for a mask of the wrong length or allowing nothing."""
         allowed = policies.allowed_actions(mask, self.config.n_actions)
         return policies.greedy(self._q_all(self.active_features(obs)), allowed, self.rng)
 
