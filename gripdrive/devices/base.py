@@ -242,25 +242,30 @@ class Device(ABC):
 
     # ----- commands -------------------------------------------------------------------------------------
     async def select_grip(self, grip: int) -> DeviceState:
-        """Preset grip ``grip`` (at the station only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
+        """Preset grip ``grip`` (at the station only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault
+        latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         if not 0 <= grip < self.capabilities.n_grips:
             raise CommandRejected(f"grip {grip} outside 0..{self.capabilities.n_grips - 1}")
         return await self.command(Command(CommandKind.SELECT_GRIP, grip))
 
     async def step(self, direction: Direction) -> DeviceState:
-        """One step toward the object or the station; reaching the object grasps. Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
+        """One step toward the object or the station; reaching the object grasps. Raises NotActiveError (not ACTIVE),
+        DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.STEP, int(direction)))
 
     async def grasp(self) -> DeviceState:
-        """Close the grip on the object (at the object only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
+        """Close the grip on the object (at the object only). Raises NotActiveError (not ACTIVE), DeviceFault (a fault
+        latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.GRASP))
 
     async def release(self) -> DeviceState:
-        """Open the hand. Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
+        """Open the hand. Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against
+        the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.RELEASE))
 
     async def home(self) -> DeviceState:
-        """Open the hand and return to the station (between episodes). Raises NotActiveError (not ACTIVE), DeviceFault (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
+        """Open the hand and return to the station (between episodes). Raises NotActiveError (not ACTIVE), DeviceFault
+        (a fault latched), CommandRejected (against the hand's rules), CommandTimeout, DeviceLost."""
         return await self.command(Command(CommandKind.HOME))
 
     async def stop(self) -> DeviceState:
