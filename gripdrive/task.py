@@ -106,6 +106,35 @@ class TaskSpec:
         return [g for g in range(self.n_grips) if self.grasp_fits(g, object_class)]
 
 
+# ----- the hand's physical rules, once: the task's masks and every simulated hand (sim_devices.hand) use them --
+def grip_change_refused(spec: TaskSpec, grip: int, position: int, held: bool) -> str | None:
+    """Why the hand cannot preset ``grip`` now (None: it can). Grips change only at the station, empty-handed."""
+    if not 0 <= grip < spec.n_grips:
+        return f"grip {grip} outside 0..{spec.n_grips - 1}"
+    if position != 0 or held:
+        return "grips change only at the station"
+    return None
+
+
+def step_refused(spec: TaskSpec, toward_object: bool, position: int, grip: int | None, held: bool) -> str | None:
+    """Why the hand cannot take one step (None: it can): not while holding the object, not toward the object
+    without a grip or past it, not back past the station."""
+    if held:
+        return "the object is held: release or home first"
+    if toward_object:
+        if grip is None:
+            return "no grip selected"
+        if position >= spec.positions:
+            return "already at the object"
+    elif position <= 0:
+        return "already at the station"
+    return None
+
+
+def grasp_refused(spec: TaskSpec, position: int) -> str | None:
+    return None if position == spec.positions else "grasp only at the object"
+
+
 @dataclass(frozen=True)
 class TaskState:
     """Where the episode is. Immutable: every rule returns a new state."""
@@ -148,15 +177,13 @@ class Task:
         allowed = [False] * spec.n_actions
         if state.phase is Phase.GRASPED:
             return allowed
-        if state.phase is Phase.RETURNING:
-            allowed[spec.toward_station] = True
-        elif state.position == 0:
-            for g in range(spec.n_grips):
-                allowed[g] = True
-            allowed[spec.toward_object] = state.grip is not None
-        else:
-            allowed[spec.toward_object] = True
-            allowed[spec.toward_station] = True
+        pos, grip = state.position, state.grip
+        allowed[spec.toward_station] = step_refused(spec, False, pos, grip, held=False) is None
+        if state.phase is Phase.RETURNING:  # the task's rule on top of the hand's: only the way back
+            return allowed
+        for g in range(spec.n_grips):
+            allowed[g] = grip_change_refused(spec, g, pos, held=False) is None
+        allowed[spec.toward_object] = step_refused(spec, True, pos, grip, held=False) is None
         return allowed
 
     def is_allowed(self, state: TaskState, action: int) -> bool:

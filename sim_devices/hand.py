@@ -19,7 +19,7 @@ from gripdrive.devices.base import (
     Fault,
     GraspState,
 )
-from gripdrive.task import TaskSpec
+from gripdrive.task import TaskSpec, grasp_refused, grip_change_refused, step_refused
 
 from .backend import ArmBackend, GraspReport
 
@@ -106,18 +106,15 @@ class SimHand:
             return self.state()
         if self.faults:
             raise DeviceFault(self.faults)
+        held = self.grasp_state is GraspState.HELD
         if kind is CommandKind.SELECT_GRIP:
-            if not 0 <= command.arg < self.spec.n_grips:
-                raise CommandRejected(f"grip {command.arg} outside 0..{self.spec.n_grips - 1}")
-            if self.position != 0 or self.grasp_state is GraspState.HELD:
-                raise CommandRejected("grips change only at the station")
+            _refuse(grip_change_refused(self.spec, command.arg, self.position, held))
             self.arm.select_grip(command.arg)
             self.grip = command.arg
         elif kind is CommandKind.STEP:
             self._step(Direction(command.arg))
         elif kind is CommandKind.GRASP:
-            if self.position != self.spec.positions:
-                raise CommandRejected("grasp only at the object")
+            _refuse(grasp_refused(self.spec, self.position))
             self._grasp()
         elif kind is CommandKind.RELEASE:
             self.arm.release()
@@ -132,18 +129,10 @@ class SimHand:
         return self.state()
 
     def _step(self, direction: Direction) -> None:
-        if self.grasp_state is GraspState.HELD:
-            raise CommandRejected("the object is held: release or home first")
-        if direction is Direction.TOWARD_OBJECT:
-            if self.grip is None:
-                raise CommandRejected("no grip selected")
-            if self.position >= self.spec.positions:
-                raise CommandRejected("already at the object")
-            target = self.position + 1
-        else:
-            if self.position <= 0:
-                raise CommandRejected("already at the station")
-            target = self.position - 1
+        toward_object = direction is Direction.TOWARD_OBJECT
+        _refuse(step_refused(self.spec, toward_object, self.position, self.grip,
+                             self.grasp_state is GraspState.HELD))
+        target = self.position + (1 if toward_object else -1)
         self.grasp_state = GraspState.NONE  # leaving a failed grasp behind
         self.arm.move_to(target)
         self.position = target
@@ -156,3 +145,8 @@ class SimHand:
         self.grasp_state = GraspState.HELD if report.held else GraspState.FAILED
         if not report.held:
             self.arm.release()  # open and lift clear, ready to go back
+
+
+def _refuse(reason: str | None) -> None:
+    if reason is not None:
+        raise CommandRejected(reason)
