@@ -313,6 +313,9 @@ class ControlLoop:
             await self.device.home()
         except DeviceError as e:
             log.debug("still recovering: %s", e)
+            # On a virtual clock (--fast) ticks come back to back: pause in real time between probes, so a
+            # lost hand is not hammered (and the supervisor, the link, get the CPU) while it comes back.
+            await asyncio.sleep(0.02)
             return
         log.info("device recovered after %.2f s", waited)
         self._recovering_since = None
