@@ -1,6 +1,7 @@
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -242,7 +243,8 @@ def test_corrupt_load_file_exits_2(tmp_path):
     assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
 
 
-def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path):
+@pytest.mark.parametrize("signame", ["SIGINT", "SIGHUP"])  # SIGHUP: the ssh connection dropped
+def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path, signame):
     import signal
     import time
 
@@ -254,7 +256,7 @@ def test_ctrl_c_on_a_realtime_run_stops_saves_and_exits_130(tmp_path):
         if "Ctrl-C stops" in proc.stderr.readline():
             break
     time.sleep(1.0)  # some real-time ticks at 10 Hz
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(getattr(signal, signame))
     out, err = proc.communicate(timeout=30)
     assert proc.returncode == 130, err
     summary = json.loads(out)
@@ -283,3 +285,30 @@ def test_features_flag_and_its_old_name_choose_the_feature_set(flag):
     out = run_cli("run", "--arm", "kinematic", flag, "baseline", "--fast", "--episodes", "1", "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["agent"] == "baseline"
+
+
+@pytest.mark.parametrize("flags,needle,code", [
+    (["--save", "/nonexistent-dir/w.npz"], "--save /nonexistent-dir/w.npz: no directory", 2),
+    (["--log", "/nonexistent-dir/run.jsonl"], "--log", 2),
+    (["--save", "."], "is a directory", 2),
+    (["--sensor", "serial", "--serial-port", "/dev/ttyNOPE"], "--serial-port /dev/ttyNOPE: no such device", 2),
+    (["--sensor", "leap", "--leap-url", "not a url"], "sensor.leap_url", 2),
+    (["--sensor", "leap", "--leap-url", "ws://127.0.0.1:9/v6.json"], "no Leap service", 1),
+])
+def test_a_bad_path_or_an_unreachable_sensor_is_found_before_the_first_tick(tmp_path, flags, needle, code):
+    """One line, the exit code, and nothing driven: the checkpoint named alongside is never written."""
+    ckpt = tmp_path / "w.npz"
+    extra = [] if "--save" in flags else ["--save", str(ckpt)]
+    out = run_cli("run", "--arm", "kinematic", "--episodes", "2", *extra, *flags)
+    assert out.returncode == code, out.stderr
+    assert needle in out.stderr and len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert not ckpt.exists(), "no episode was driven"
+
+
+def test_a_learner_file_with_non_finite_weights_is_refused_at_load(tmp_path):
+    agent = SarsaAgent(AgentConfig(n_actions=6, features="siv"))
+    agent.weights[0, 0] = float("nan")
+    bad = save(agent, tmp_path / "nan.npz")
+    out = run_cli("run", "--fast", "--episodes", "1", "--config", str(Path(__file__).parent.parent / "docs" /
+                                                                        "seed.toml"), "--load", str(bad))
+    assert out.returncode == 2 and "not all finite" in out.stderr and len(out.stderr.strip().splitlines()) == 1

@@ -32,6 +32,18 @@ async def test_space_presses_and_the_terminal_is_restored_after_an_exception():
         os.close(slave)
 
 
+LEAP_SERVICE = """
+import asyncio
+from sim_devices.leap_server import LeapEmulator
+async def main():
+    emulator = LeapEmulator(lambda: None)
+    await emulator.start()
+    print(emulator.url, flush=True)
+    await asyncio.Event().wait()
+asyncio.run(main())
+"""
+
+
 def test_a_person_at_the_terminal_presses_the_space_bar_during_gripdrive_run(tmp_path):
     """--user real: the space bar in the run's terminal reaches the learner as presses; the terminal is put
     back when the run stops."""
@@ -41,11 +53,14 @@ def test_a_person_at_the_terminal_presses_the_space_bar_during_gripdrive_run(tmp
     import sys
     import time
 
+    # A Leap service with no hand in view: the sensor must be reachable at start-up, the gesture UNKNOWN.
+    service = subprocess.Popen([sys.executable, "-c", LEAP_SERVICE], stdout=subprocess.PIPE, text=True)
+    url = service.stdout.readline().strip()
     master, slave = pty.openpty()
     before = termios.tcgetattr(slave)
     log = tmp_path / "run.jsonl"
     proc = subprocess.Popen([sys.executable, "-m", "gripdrive", "run", "--user", "real", "--sensor", "leap",
-                             "--leap-url", "ws://127.0.0.1:9/v6.json", "--arm", "kinematic", "--episodes", "5",
+                             "--leap-url", url, "--arm", "kinematic", "--episodes", "5",
                              "--log", str(log), "--log-ticks"], stdin=slave, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True)
     try:
@@ -62,5 +77,7 @@ def test_a_person_at_the_terminal_presses_the_space_bar_during_gripdrive_run(tmp
     finally:
         os.close(master)
         os.close(slave)
+        service.kill()
+        service.wait()
     ticks = [json.loads(line) for line in log.read_text().splitlines() if '"tick"' in line]
     assert sum(t["presses"] for t in ticks) == 3

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -112,10 +113,25 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "process) or --test-port (gripdrive sim-hand on the bus); a real hand: --user real")
     if args.load is not None and not args.load.exists():
         raise UsageError(f"--load {args.load}: no such file")
+    for flag in ("save", "log"):
+        check_output_path(f"--{flag}", getattr(args, flag))
     from .runner import Run
 
     run = Run(settings, args)
     return run.execute()
+
+
+def check_output_path(flag: str, path: Path | None) -> None:
+    """Found before the first tick: a file to write must go into an existing, writable directory."""
+    if path is None:
+        return
+    if path.is_dir():
+        raise UsageError(f"{flag} {path}: is a directory, not a file")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise UsageError(f"{flag} {path}: no directory {parent}")
+    if not os.access(parent, os.W_OK):
+        raise UsageError(f"{flag} {path}: directory {parent} is not writable")
 
 
 # ----- entry point ----------------------------------------------------------------------------------------

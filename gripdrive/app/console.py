@@ -19,7 +19,7 @@ from .errors import EXIT_INTERRUPTED
 
 def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[[], None],
                             main_task: asyncio.Task[Any]) -> None:
-    """First SIGINT/SIGTERM: a clean stop. Second: cancel the run (its finally blocks still stop the
+    """First SIGINT/SIGTERM/SIGHUP: a clean stop. Second: cancel the run (its finally blocks still stop the
     device). Third: exit at once."""
     count = [0]
 
@@ -34,7 +34,8 @@ def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[
         else:
             os._exit(EXIT_INTERRUPTED)
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    # SIGHUP: the terminal or the ssh connection went away; stop as cleanly as for Ctrl-C or kill.
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         loop.add_signal_handler(sig, handler, sig.name)
 
 

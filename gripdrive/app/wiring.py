@@ -10,14 +10,17 @@ from __future__ import annotations
 import argparse
 from collections.abc import Awaitable, Callable
 from contextlib import AsyncExitStack
+from pathlib import Path
 
 from ..clock import Clock
 from ..config import Settings
 from ..control import EpisodeSource, FixedObjects, LoopObserver
 from ..devices.base import Device
-from ..sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, wrap_deg
+from ..sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, SensorError, wrap_deg
 from ..task import Task
-from .errors import UsageError
+from .errors import RuntimeFailure, UsageError
+
+SENSOR_CONNECT_S = 3.0  # a real gesture sensor must answer this soon at start-up
 
 Built = tuple[Device, GestureSensor | None, ExplicitFeedback, EpisodeSource, list[LoopObserver]]
 
@@ -233,9 +236,17 @@ async def open_sensor(kind: str, settings: Settings, stack: AsyncExitStack, leap
     except KeyError:
         raise UsageError(f"--sensor {kind}: unknown (known: sim, {', '.join(SENSORS)})") from None
     address = leap_url if kind.startswith("leap") else serial_port
+    if kind == "serial" and address and address.startswith("/") and not Path(address).exists():
+        raise UsageError(f"--serial-port {address}: no such device")
     sensor = await builder(settings, stack, address, feed)
     await sensor.start()
     stack.push_async_callback(sensor.close)
+    wait = getattr(sensor, "wait_connected", None)
+    if wait is not None and (address is not None or feed is None):  # a real sensor: reachable before tick 1
+        try:
+            await wait(SENSOR_CONNECT_S)
+        except SensorError as e:
+            raise RuntimeFailure(f"{e} (nothing answered within {SENSOR_CONNECT_S:.0f} s)") from None
     return sensor
 
 

@@ -281,9 +281,20 @@ class SarsaAgent:
         weights = arrays["weights"]
         if weights.shape != agent.weights.shape or weights.dtype != agent.weights.dtype:
             raise ValueError(f"weights have shape {weights.shape}, expected {agent.weights.shape}")
+        if not np.isfinite(weights).all():
+            raise ValueError("weights are not all finite (NaN or infinite)")
+        coords, index = arrays["tile_coords"], arrays["tile_index"]
+        width = len(agent.features.fields) + 1
+        if coords.ndim != 2 or coords.shape[1] != width or len(coords) != len(index):
+            raise ValueError(f"tile table has shape {coords.shape}, expected (n, {width})")
+        if len(index) > config.table_size:
+            raise ValueError(f"tile table holds {len(index)} tiles, more than table_size {config.table_size}")
         agent.weights[...] = weights
         if agent.traces is not None:
-            agent.traces[...] = arrays["traces"]
+            traces = arrays["traces"]
+            if traces.shape != agent.traces.shape or not np.isfinite(traces).all():
+                raise ValueError("traces do not fit the weights or are not finite")
+            agent.traces[...] = traces
         iht = IndexHashTable.from_items(
             config.table_size,
             list(zip(arrays["tile_coords"].tolist(), arrays["tile_index"].tolist(), strict=True)),
