@@ -312,3 +312,25 @@ def test_a_learner_file_with_non_finite_weights_is_refused_at_load(tmp_path):
     out = run_cli("run", "--fast", "--episodes", "1", "--config", str(Path(__file__).parent.parent / "docs" /
                                                                         "seed.toml"), "--load", str(bad))
     assert out.returncode == 2 and "not all finite" in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_an_unreachable_hand_leaves_an_existing_log_as_it_was(tmp_path):
+    log = tmp_path / "old.jsonl"
+    log.write_text('{"type":"run"}\n{"type":"episode"}\n')
+    out = run_cli("run", "--device", "can", "--interface", "virtual", "--channel", "nobody-here", "--test-port",
+                  "--episodes", "1", "--log", str(log), timeout=60)
+    assert out.returncode == 1 and len(out.stderr.strip().splitlines()) <= 2, out.stderr
+    assert log.read_text() == '{"type":"run"}\n{"type":"episode"}\n'
+    assert not list(tmp_path.glob(".*.partial")), "no partial log left behind"
+
+
+def test_what_killed_runs_left_behind_is_cleaned_at_the_next_start(tmp_path):
+    ckpt, log = tmp_path / "w.npz", tmp_path / "run.jsonl"
+    stale_save = tmp_path / ".w.npz.abc123.tmp"
+    stale_log = tmp_path / ".run.jsonl.999999999.partial"  # a pid that is not running
+    stale_save.write_bytes(b"half a file")
+    stale_log.write_text("half a log")
+    out = run_cli("run", "--arm", "kinematic", "--fast", "--episodes", "1", "--save", str(ckpt), "--log", str(log))
+    assert out.returncode == 0, out.stderr
+    assert not stale_save.exists() and not stale_log.exists()
+    assert ckpt.exists() and '"type":"episode"' in log.read_text()

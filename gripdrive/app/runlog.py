@@ -17,6 +17,7 @@ records.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from typing import IO, Any
 
@@ -24,18 +25,53 @@ SCHEMA_VERSION = 1
 
 
 class RunLog:
+    """Writes to a temporary file next to ``path`` and puts it in place at ``close()`` only if the run drove at
+    least one episode: a run that failed at start-up (an unreachable hand) leaves an existing log as it was.
+    Partial logs of runs killed before they could close (their process gone) are removed at the next start."""
+
     def __init__(self, path: str | Path | None) -> None:
-        self._f: IO[str] | None = open(path, "w", encoding="utf-8") if path else None  # noqa: SIM115
+        self.path = Path(path) if path else None
+        self.episodes = 0
+        self._tmp: Path | None = None
+        self._f: IO[str] | None = None
+        if self.path is not None:
+            _remove_stale_partials(self.path)
+            self._tmp = self.path.parent / f".{self.path.name}.{os.getpid()}.partial"
+            self._f = open(self._tmp, "w", encoding="utf-8")  # noqa: SIM115
 
     def write(self, record: dict[str, Any]) -> None:
         if self._f is not None:
             self._f.write(json.dumps(record, separators=(",", ":")) + "\n")
+            if record.get("type") == "episode":
+                self.episodes += 1
 
     def flush(self) -> None:
         if self._f is not None:
             self._f.flush()
 
     def close(self) -> None:
-        if self._f is not None:
-            self._f.close()
-            self._f = None
+        if self._f is None or self._tmp is None or self.path is None:
+            return
+        self._f.close()
+        self._f = None
+        if self.episodes:
+            os.replace(self._tmp, self.path)
+        else:
+            self._tmp.unlink(missing_ok=True)
+
+
+def _remove_stale_partials(path: Path) -> None:
+    for stale in path.parent.glob(f".{path.name}.*.partial"):
+        pid = stale.name[len(path.name) + 2:-len(".partial")]
+        if pid.isdigit() and not _alive(int(pid)):
+            stale.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

@@ -14,7 +14,7 @@ from ..clock import Clock, RealClock, VirtualClock, raise_priority
 from ..config import Settings
 from ..control import ControlLoop, EpisodeRecord, EpisodeSource, LoopObserver
 from ..devices.base import Device, DeviceError
-from ..learner import Learner, LearnerFileError, learner_class, load
+from ..learner import Learner, LearnerFileError, learner_class, load, remove_stale_temps
 from ..sensing.base import ExplicitFeedback, GestureSensor
 from ..sensing.registry import make_classifier
 from ..task import Task
@@ -119,6 +119,8 @@ class Run:
         if not args.fast and settings.loop.realtime_priority is not None:
             log.info("scheduling: %s", raise_priority(settings.loop.realtime_priority))
         agent = self.make_agent()
+        if args.save is not None:
+            remove_stale_temps(args.save)  # left by a run killed while saving
         runlog = RunLog(args.log)
         progress = Progress(args.episodes, self.task, quiet=args.json)
         run_id = f"{settings.learner.features}-seed{args.seed}"

@@ -12,7 +12,7 @@ A firmware host runs it inside its own loop::
 from .agent import AgentConfig, SarsaAgent
 from .base import Learner
 from .features import FEATURE_SETS, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, FeatureSet
-from .persistence import LearnerFileError, load, save
+from .persistence import LearnerFileError, load, remove_stale_temps, save
 from .product import PRODUCT_LEARNER, PRODUCT_STEP_REWARD
 from .registry import LEARNERS, learner_class, make_learner
 from .tiles import IndexHashTable, TileCoder, tiles
@@ -35,6 +35,7 @@ __all__ = [
     "learner_class",
     "load",
     "make_learner",
+    "remove_stale_temps",
     "save",
     "tiles",
 ]

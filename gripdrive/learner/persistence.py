@@ -69,6 +69,17 @@ def save(learner: Learner, path: str | os.PathLike[str]) -> Path:
     return target
 
 
+def remove_stale_temps(path: str | os.PathLike[str]) -> int:
+    """Remove what ``save`` left of ``path`` when it was killed mid-write (``.NAME.*.tmp`` beside it); returns
+    how many. Call before a run that saves there starts (no save of it is in progress then)."""
+    target = Path(path)
+    removed = 0
+    for stale in target.parent.glob(f".{target.name}.*.tmp"):
+        stale.unlink(missing_ok=True)
+        removed += 1
+    return removed
+
+
 def _fsync_dir(directory: Path) -> None:
     try:
         fd = os.open(directory or ".", os.O_RDONLY)
