@@ -25,13 +25,15 @@ SCHEMA_VERSION = 1
 
 
 class RunLog:
-    """Writes to a temporary file next to ``path`` and puts it in place at ``close()`` only if the run drove at
-    least one episode: a run that failed at start-up (an unreachable hand) leaves an existing log as it was.
+    """Writes to a temporary file next to ``path`` and puts it in place at ``close()`` only if the run got going
+    (``started`` set once its device and sensor were up, or an episode was logged): a run that failed at
+    start-up (an unreachable hand) leaves an existing log as it was.
     Partial logs of runs killed before they could close (their process gone) are removed at the next start."""
 
     def __init__(self, path: str | Path | None) -> None:
         self.path = Path(path) if path else None
         self.episodes = 0
+        self.started = False
         self._tmp: Path | None = None
         self._f: IO[str] | None = None
         if self.path is not None:
@@ -54,7 +56,7 @@ class RunLog:
             return
         self._f.close()
         self._f = None
-        if self.episodes:
+        if self.started or self.episodes:
             os.replace(self._tmp, self.path)
         else:
             self._tmp.unlink(missing_ok=True)

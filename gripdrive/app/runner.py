@@ -139,6 +139,7 @@ class Run:
         async with AsyncExitStack() as stack:
             stack.callback(runlog.close)
             device, sensor, feedback, source, observers = await self.build(stack, clock)
+            runlog.started = True  # the device and the sensor are up: this run's log replaces an old one
             loop = ControlLoop(device, agent, self.task, sensor, feedback,
                                make_classifier(settings.classifier), clock, source,
                                rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
