@@ -13,6 +13,7 @@ send an oversized frame, or drop every client.
 from __future__ import annotations
 
 import asyncio
+import collections
 import contextlib
 import json
 import math
@@ -34,6 +35,9 @@ def hand_json(roll_deg: float, hand: str, confidence: float, hand_id: int = 1) -
             "grabStrength": 0.0, "pinchStrength": 0.0}
 
 
+SENT_AT_KEPT = 10_000
+
+
 class LeapEmulator:
     def __init__(self, roll_source: RollSource | None = None, host: str = "127.0.0.1", port: int = 0,
                  rate_hz: float = 110.0, version: int = 6, frames: list[dict[str, Any]] | None = None) -> None:
@@ -42,7 +46,9 @@ class LeapEmulator:
         self.recorded = frames
         self.frames_sent = 0
         self.received: list[Any] = []  # what clients sent ({"background": true}, ...)
-        self.sent_at: dict[int, float] = {}  # frame id -> monotonic send time (for latency figures)
+        # frame id -> monotonic send time (for latency figures): the last SENT_AT_KEPT frames only, so a long run's
+        # memory stays flat (~57 MB/h grew here before)
+        self.sent_at: collections.OrderedDict[int, float] = collections.OrderedDict()
         self._server: Server | None = None
         self._clients: set[ServerConnection] = set()
         self._frame_id = 0
@@ -96,6 +102,8 @@ class LeapEmulator:
                     while True:
                         frame = self.next_frame()
                         self.sent_at[frame["id"]] = time.monotonic()
+                        if len(self.sent_at) > SENT_AT_KEPT:
+                            self.sent_at.popitem(last=False)
                         await ws.send(json.dumps(frame))
                         self.frames_sent += 1
                         next_t += period
