@@ -85,16 +85,20 @@ class TickStats:
     work: array = field(default_factory=lambda: array("d"))
     overruns: int = 0
     skipped_slots: int = 0
-    limit: int = 1_000_000
+    limit: int = 1_000_000  # samples kept for the percentiles (the latest ones; ~16 MB): memory stays flat
+    count: int = 0
 
     def add(self, lateness_s: float, work_s: float) -> None:
-        if len(self.lateness) < self.limit:
-            self.lateness.append(lateness_s)
-            self.work.append(work_s)
+        self.count += 1
+        if len(self.lateness) >= self.limit:  # keep the latest: drop the oldest half at once (amortised O(1))
+            del self.lateness[: self.limit // 2]
+            del self.work[: self.limit // 2]
+        self.lateness.append(lateness_s)
+        self.work.append(work_s)
 
     @property
     def ticks(self) -> int:
-        return len(self.lateness)
+        return self.count
 
     def summary(self) -> dict[str, Any]:
         def pct(xs: Sequence[float], q: float) -> float:

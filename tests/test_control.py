@@ -334,3 +334,12 @@ def test_what_killed_runs_left_behind_is_cleaned_at_the_next_start(tmp_path):
     assert out.returncode == 0, out.stderr
     assert not stale_save.exists() and not stale_log.exists()
     assert ckpt.exists() and '"type":"episode"' in log.read_text()
+
+
+def test_tick_stats_count_every_tick_and_stay_bounded():
+    from gripdrive.control import TickStats
+
+    stats = TickStats(limit=1000)
+    for i in range(4700):
+        stats.add(0.001 * (i % 7), 0.0005)
+    assert stats.summary()["ticks"] == 4700 and len(stats.lateness) <= 1000
