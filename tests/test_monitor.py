@@ -4,6 +4,7 @@ import json
 import subprocess
 import sys
 import threading
+from pathlib import Path
 
 import can
 import pytest
@@ -50,3 +51,24 @@ def test_run_over_the_can_path_with_the_emulated_hand_from_the_cli(tmp_path):
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
     assert summary["episodes"] == 2 and summary["device"] == "can" and summary["aborted"] == 0
+
+
+@pytest.mark.parametrize("args,code,needle", [
+    (["sim-hand", "--interface", "nosuch", "--channel", "x"], 2, "--interface nosuch"),
+    (["monitor", "--interface", "nosuch", "--channel", "x"], 2, "--interface nosuch"),
+    (["monitor", "--interface", "virtual", "--channel", "x", "--record", "traffic.xyz"], 2, "--record"),
+])
+def test_bad_bus_arguments_give_one_line_not_a_traceback(args, code, needle, tmp_path):
+    out = subprocess.run([sys.executable, "-m", "gripdrive", *args], capture_output=True, text=True, timeout=60,
+                         cwd=tmp_path)
+    assert out.returncode == code and needle in out.stderr, out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and "Traceback" not in out.stderr
+
+
+@pytest.mark.skipif(Path("/sys/class/net/vcan0").exists(), reason="this kernel has a vcan0")
+def test_no_socketcan_is_one_line_and_exit_1():
+    for cmd in ("sim-hand", "monitor"):
+        out = subprocess.run([sys.executable, "-m", "gripdrive", cmd, "--interface", "socketcan", "--channel",
+                              "vcan0"], capture_output=True, text=True, timeout=60)
+        assert out.returncode == 1 and "cannot open socketcan:vcan0" in out.stderr, out.stderr
+        assert "Traceback" not in out.stderr

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Settings
-from .errors import EXIT_INTERRUPTED
+from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
 
 
 def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[[], None],
@@ -37,6 +37,23 @@ def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[
     # SIGHUP: the terminal or the ssh connection went away; stop as cleanly as for Ctrl-C or kill.
     for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         loop.add_signal_handler(sig, handler, sig.name)
+
+
+def open_bus_for(flag_interface: str, channel: str, bitrate: int | None = None, node: int | None = None) -> Any:
+    """A python-can bus for a command, or one line: an interface python-can does not know (exit 2), one this
+    machine cannot open — no SocketCAN, no such channel or port (exit 1)."""
+    import can
+
+    from ..devices.canbus import open_bus
+
+    try:
+        return open_bus(flag_interface, channel, bitrate, node=node)
+    except can.exceptions.CanInterfaceNotImplementedError as e:
+        raise UsageError(f"--interface {flag_interface}: {e}") from None
+    except ValueError as e:
+        raise UsageError(f"--interface {flag_interface} --channel {channel}: {e}") from None
+    except (can.CanError, OSError) as e:
+        raise RuntimeFailure(f"cannot open {flag_interface}:{channel}: {e}") from None
 
 
 def json_default(o: Any) -> Any:

@@ -12,8 +12,9 @@ from collections import Counter
 
 import can
 
-from ..devices.canbus import open_bus
 from ..protocol import Decoder, Kind, ProtocolError, split_id
+from .console import open_bus_for
+from .errors import UsageError
 
 
 class TrafficDecoder:
@@ -56,8 +57,18 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
-    bus = open_bus(args.interface, args.channel, args.bitrate)
-    logger = can.Logger(args.record) if args.record else None
+    logger = None
+    if args.record:
+        try:
+            logger = can.Logger(args.record)
+        except (ValueError, OSError) as e:
+            raise UsageError(f"--record {args.record}: {e}") from None
+    try:
+        bus = open_bus_for(args.interface, args.channel, args.bitrate)
+    except Exception:
+        if logger is not None:
+            logger.stop()
+        raise
     dec = TrafficDecoder()
     n = 0
     end = time.monotonic() + args.duration if args.duration else None

@@ -9,7 +9,7 @@ import asyncio
 from sim_devices.can_hand import FirmwareEmulator
 
 from ..config import load_settings
-from ..devices.canbus import open_bus
+from .console import open_bus_for
 from .errors import UsageError
 
 
@@ -36,7 +36,7 @@ def cmd_sim_hand(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     if not 1 <= args.node_id <= 15:
         raise UsageError(f"--node-id {args.node_id}: must be 1-15")
-    bus = open_bus(args.interface, args.channel, args.bitrate, node=args.node_id)
+    bus = open_bus_for(args.interface, args.channel, args.bitrate, node=args.node_id)
     emulator = FirmwareEmulator(bus, args.node_id, settings.task.spec(), arm=args.arm, seed=args.seed)
     print(f"sim-hand: node {args.node_id} on {args.interface}:{args.channel} ({args.arm} arm); Ctrl-C stops",
           flush=True)
