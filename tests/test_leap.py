@@ -145,3 +145,19 @@ async def test_the_control_loop_learns_through_the_websocket(tmp_path):
     assert len(records) == 4
     assert {-1, 1} <= set(seen), "thumbs up and down reached the learner over the WebSocket"
     assert agent.steps > 0 and sensor.stats["malformed"] == 0
+
+
+@pytest.mark.parametrize("frame", [
+    "[" * 100_000 + "]" * 100_000,  # nested deeper than the parser goes
+    '{"hands": [{"type": "right", "palmNormal": [' + "9" * 400 + ', 0, 0]}]}',  # a 400-digit number
+    '{"hands": [{"type": "right", "palmNormal": [true, false, true]}]}',  # booleans are not numbers
+    '{"hands": [{"type": "right", "palmNormal": [NaN, 0, 0]}]}',
+])
+def test_hostile_frames_are_refused_as_malformed_and_the_reader_goes_on(frame):
+    from gripdrive.sensing.leap import LeapWebSocketSensor
+
+    sensor = LeapWebSocketSensor(hand="right")
+    sensor._on_message(frame)
+    assert sensor.stats["malformed"] == 1 and sensor._sample is None
+    sensor._on_message('{"hands": [{"type": "right", "palmNormal": [0.0, -1.0, 0.0], "confidence": 1.0}]}')
+    assert sensor._sample is not None and sensor.stats["frames"] == 1

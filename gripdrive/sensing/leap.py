@@ -39,7 +39,10 @@ def parse_frame(text: str | bytes, hand: Hand, now: float) -> HandSample | None:
 
     Raises ValueError for anything that is not a well-formed tracking frame.
     """
-    msg = json.loads(text)
+    try:
+        msg = json.loads(text)
+    except RecursionError:  # nested deeper than the parser goes: not a frame, and not a reason to die
+        raise ValueError("frame nested too deeply") from None
     if not isinstance(msg, dict) or "hands" not in msg:
         raise ValueError("not a tracking frame")
     hands = msg["hands"]
@@ -49,10 +52,13 @@ def parse_frame(text: str | bytes, hand: Hand, now: float) -> HandSample | None:
         if not isinstance(h, dict) or h.get("type") != hand:
             continue
         normal = h.get("palmNormal")
-        if not (isinstance(normal, list) and len(normal) == 3 and all(isinstance(v, int | float) for v in normal)):
-            raise ValueError("palmNormal is not three numbers")
+        # Numbers, not booleans (True is an int to Python), finite and of a unit vector's size.
+        if not (isinstance(normal, list) and len(normal) == 3
+                and all(isinstance(v, int | float) and not isinstance(v, bool) for v in normal)
+                and all(abs(v) <= 2.0 for v in normal)):
+            raise ValueError("palmNormal is not three numbers of a unit vector")
         confidence = h.get("confidence", 1.0)
-        if not isinstance(confidence, int | float) or not 0.0 <= confidence <= 1.0:
+        if isinstance(confidence, bool) or not isinstance(confidence, int | float) or not 0.0 <= confidence <= 1.0:
             raise ValueError("confidence outside 0..1")
         return HandSample(roll_from_normal(normal), hand, float(confidence), now)
     return None
@@ -134,14 +140,14 @@ class LeapWebSocketSensor(GestureSensor):
     def _version_ok(self, first: str | bytes) -> bool:
         try:
             msg = json.loads(first)
-        except (ValueError, TypeError):
+        except (ValueError, TypeError, RecursionError):
             return False
         return isinstance(msg, dict) and msg.get("version") == 6
 
     def _on_message(self, message: str | bytes) -> None:
         try:
             sample = parse_frame(message, self.hand, self.clock())
-        except (ValueError, TypeError, KeyError):
+        except (ValueError, TypeError, KeyError, OverflowError, RecursionError):
             self.stats["malformed"] += 1
             return
         self.stats["frames"] += 1
