@@ -72,3 +72,13 @@ def test_no_socketcan_is_one_line_and_exit_1():
                               "vcan0"], capture_output=True, text=True, timeout=60)
         assert out.returncode == 1 and "cannot open socketcan:vcan0" in out.stderr, out.stderr
         assert "Traceback" not in out.stderr
+
+
+def test_python_can_short_flags_on_run(tmp_path):
+    log = tmp_path / "run.jsonl"
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "-i", "virtual", "-c",
+                          "shortflags", "-b", "500000", "--emulate", "--arm", "kinematic", "--fast", "--episodes", "1",
+                          "--log", str(log)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    settings = json.loads(log.read_text().splitlines()[0])["settings"]["can"]
+    assert (settings["interface"], settings["channel"], settings["bitrate"]) == ("virtual", "shortflags", 500_000)

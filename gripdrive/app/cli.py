@@ -62,8 +62,11 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                    help="sim: a simulated user (default); real: a person, with a real --sensor and the space bar")
     p.add_argument("--keyboard", action="store_true",
                    help="space bar in this terminal is an explicit press (on by default with a real sensor)")
-    p.add_argument("--interface", help="python-can interface for --device can (socketcan, slcan, pcan, virtual)")
-    p.add_argument("--channel", help="CAN channel for --device can (e.g. vcan0)")
+    p.add_argument("-i", "--interface", help="python-can interface for --device can (socketcan, slcan, pcan, "
+                                             "virtual; default: [can] interface, socketcan)")
+    p.add_argument("-c", "--channel", help="CAN channel for --device can (default: [can] channel, vcan0)")
+    p.add_argument("-b", "--bitrate", type=int, choices=[500_000, 1_000_000],
+                   help="CAN bit rate for --device can (default: [can] bitrate, 1000000)")
     p.add_argument("--node-id", type=int, help="CAN node id of the hand (1-15)")
     p.add_argument("--emulate", action="store_true",
                    help="with --device can: run the emulated hand in this process on the same bus (try the CAN "
@@ -90,6 +93,7 @@ def run_overrides(args: argparse.Namespace) -> dict[str, dict[str, Any]]:
     if args.features:
         out.setdefault("learner", {})["features"] = args.features
     for flag, section, key in (("interface", "can", "interface"), ("channel", "can", "channel"),
+                               ("bitrate", "can", "bitrate"),
                                ("node_id", "can", "node_id"), ("leap_url", "sensor", "leap_url"),
                                ("serial_port", "sensor", "serial_port")):
         value = getattr(args, flag, None)

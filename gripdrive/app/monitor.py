@@ -46,9 +46,9 @@ class TrafficDecoder:
 def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
     p = sub.add_parser("monitor", help="decode live gripdrive CAN traffic (and record it)",
                        description="Print every frame decoded; optionally record to .blf/.asc/.log.")
-    p.add_argument("--interface", default="socketcan")
-    p.add_argument("--channel", default="vcan0")
-    p.add_argument("--bitrate", type=int, default=None)
+    p.add_argument("-i", "--interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("-c", "--channel", default="vcan0", help="CAN channel (default vcan0)")
+    p.add_argument("-b", "--bitrate", type=int, default=None, help="bit rate, for interfaces that set it")
     p.add_argument("--record", help="also record to this file (.blf, .asc, .log, .csv)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--count", type=int, help="stop after this many frames")

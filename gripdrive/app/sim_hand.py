@@ -21,9 +21,10 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--interface", default="socketcan", help="python-can interface (default socketcan)")
-    p.add_argument("--channel", default="vcan0", help="CAN channel (default vcan0)")
-    p.add_argument("--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000])
+    p.add_argument("-i", "--interface", default="socketcan", help="python-can interface (default socketcan)")
+    p.add_argument("-c", "--channel", default="vcan0", help="CAN channel (default vcan0)")
+    p.add_argument("-b", "--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000],
+                   help="bit rate (default 1000000)")
     p.add_argument("--node-id", type=int, default=1, help="node id 1-15 (default 1)")
     p.add_argument("--arm", choices=["kinematic", "pybullet"], default="kinematic",
                    help="hand model: kinematic (light, default) or the PyBullet arm")
