@@ -229,3 +229,28 @@ def test_extra_tilings_spread_a_gesture_lesson_across_grips_and_leave_gestureles
     save(siv, tmp_path / "p.npz")
     again = load(tmp_path / "p.npz", expect=siv.config)
     assert again.q_values({**out, "grip_width_mm": 70.0})[toward_object] == other_grip
+
+
+def test_the_learner_runs_saves_and_loads_with_numpy_alone(tmp_path):
+    """A firmware host's install (`pip install --no-deps gripdrive numpy`): every other dependency is made
+    unimportable, and the product learner still learns, saves and loads."""
+    code = f"""
+import importlib.abc, sys
+class NumpyOnly(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path, target=None):
+        if name.split(".")[0] in {{"pydantic", "can", "pybullet", "serial", "websockets", "gymnasium", "asyncio",
+                                    "sim_devices"}}:
+            raise ImportError(f"{{name}} is not installed on this firmware host")
+sys.meta_path.insert(0, NumpyOnly())
+from gripdrive.learner import PRODUCT_LEARNER, AgentConfig, SarsaAgent, load, save
+agent = SarsaAgent(AgentConfig(n_actions=6, features="siv", **PRODUCT_LEARNER))
+obs = {{"grip_width_mm": 0.0, "hand_state": 0, "position": 0, "returning": 0, "grip_age": 0}}
+a = agent.start(obs, [1, 1, 1, 1, 0, 0])
+a = agent.step(-0.1, {{**obs, "grip_width_mm": 50.0}}, [1, 1, 1, 1, 1, 0])
+agent.end(-1.0)
+again = load(save(agent, {str(tmp_path / "w.npz")!r}), expect=agent.config)
+print((again.weights == agent.weights).all())
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "True"
