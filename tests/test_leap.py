@@ -161,3 +161,21 @@ def test_hostile_frames_are_refused_as_malformed_and_the_reader_goes_on(frame):
     assert sensor.stats["malformed"] == 1 and sensor._sample is None
     sensor._on_message('{"hands": [{"type": "right", "palmNormal": [0.0, -1.0, 0.0], "confidence": 1.0}]}')
     assert sensor._sample is not None and sensor.stats["frames"] == 1
+
+
+async def test_a_sensor_lost_mid_run_is_reported_and_its_outage_measured(leap, caplog):
+    emu, sensor, state = leap
+    port = emu.port
+    await until(lambda: sensor.latest() is not None)
+    await emu.close()  # the service goes away for a while
+    await until(lambda: not sensor.connected)
+    await asyncio.sleep(0.3)
+    back = LeapEmulator(lambda: (-90.0, "right", 0.9), port=port)
+    await back.start()
+    try:
+        await until(lambda: sensor.connected and sensor.latest() is not None, 3.0)
+        health = sensor.health()
+        assert health["outage_s"] >= 0.3 and health["disconnects"] >= 1
+        assert "lost" in caplog.text and "back after" in caplog.text
+    finally:
+        await back.close()

@@ -159,6 +159,8 @@ class Run:
             interrupted = interrupted or loop.stopping
             summary = summarize(records)
             summary["ticks"] = loop.stats.summary()
+            if sensor is not None:
+                summary["sensor"] = sensor.health()
             summary.update({"agent": settings.learner.features, "seed": args.seed, "device": args.device,
                             "interrupted": interrupted, "saved": str(args.save) if args.save else None})
             runlog.write({"type": "summary", **summary})

@@ -127,6 +127,11 @@ class GestureSensor(ABC):
     async def close(self) -> None:
         """Stop the reader and release the link. Idempotent."""
 
+    def health(self) -> dict[str, float]:
+        """How the link fared, for the run's summary: at least ``outage_s`` (seconds without the sensor after it
+        first connected) and ``disconnects``. Default: a sensor that cannot be lost."""
+        return {"outage_s": 0.0, "disconnects": 0}
+
     async def stream(self, period_s: float = 0.01) -> AsyncIterator[HandSample]:
         """Yield each new sample (by timestamp) as it arrives; polls ``latest`` every ``period_s``."""
         last_t = None

@@ -77,6 +77,8 @@ class LeapWebSocketSensor(GestureSensor):
         self.connected = False
         self._sample: HandSample | None = None
         self._task: asyncio.Task[None] | None = None
+        self._lost_at: float | None = None  # when the link was lost after having been up
+        self._outage_s = 0.0
 
     def latest(self) -> HandSample | None:
         return self._sample if self.connected else None
@@ -92,6 +94,10 @@ class LeapWebSocketSensor(GestureSensor):
                 await self._task
             self._task = None
         self.connected = False
+
+    def health(self) -> dict[str, float]:
+        ongoing = time.monotonic() - self._lost_at if self._lost_at is not None else 0.0
+        return {"outage_s": round(self._outage_s + ongoing, 3), "disconnects": self.stats["disconnects"]}
 
     async def wait_connected(self, timeout_s: float = 5.0) -> None:
         end = time.monotonic() + timeout_s
@@ -118,6 +124,11 @@ class LeapWebSocketSensor(GestureSensor):
                         await ws.send(json.dumps({"focused": True}))
                         self.connected = True
                         self.stats["connects"] += 1
+                        if self._lost_at is not None:
+                            out = time.monotonic() - self._lost_at
+                            self._outage_s += out
+                            self._lost_at = None
+                            log.warning("Leap service at %s back after %.1f s", self.url, out)
                         delay = self.backoff_s[0]
                         async for message in ws:
                             self._on_message(message)
@@ -126,12 +137,17 @@ class LeapWebSocketSensor(GestureSensor):
             except ConnectionClosed as e:
                 if any(c is not None and c.code == 1009 for c in (e.rcvd, e.sent)):  # message too big
                     self.stats["oversized"] += 1
-                self.stats["disconnects"] += 1
             except InvalidURI as e:
                 raise SensorError(f"bad Leap URL {self.url!r}: {e}") from None
             except (OSError, TimeoutError, InvalidHandshake) as e:
                 self.stats["connect_failures"] += 1
                 log.debug("Leap connect failed: %s", e)
+            if self.connected:  # a link that was up ended (closed by either side, or broken)
+                self.stats["disconnects"] += 1
+            if self.connected or (self._lost_at is None and self.stats["connects"]):
+                # A sensor that dies mid-run: say so once, read UNKNOWN meanwhile, reconnect with backoff.
+                log.warning("Leap service at %s lost: gestures UNKNOWN until it is back", self.url)
+                self._lost_at = time.monotonic()
             self.connected = False
             self._sample = None
             await asyncio.sleep(delay)
