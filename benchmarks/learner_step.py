@@ -59,7 +59,7 @@ def main(n=20000, features="siv"):
     n_actions = 6
     obs_seq = [{"grip_width_mm": rng.choice([0.0, 30.0, 50.0, 70.0, 90.0]),
                 "object_size_mm": rng.choice([40.0, 85.0]),
-                "hand_state": rng.choice([-1, 0, 1])} for _ in range(n)]
+                "gesture": rng.choice([-1, 0, 1])} for _ in range(n)]
     masks = [[1, 1, 1, 1, 1, 0], [0, 0, 0, 0, 1, 1], [0, 0, 0, 0, 0, 1]]
     agent = SarsaAgent(AgentConfig(n_actions=n_actions, features=features))
     iht = RefIHT(512)

@@ -181,7 +181,9 @@ class CanSettings(_Section):
 class SensorSettings(_Section):
     leap_url: str = Field("ws://127.0.0.1:6437/v6.json", pattern=r"^wss?://[^\s/]+",
                           description="the Leap service's WebSocket, ws://host:port/v6.json")
-    hand: Literal["right", "left"] = "right"
+    side: Literal["right", "left"] = Field("right", validation_alias=AliasChoices("side", "hand"),
+                                           description="which of the user's hands gives the gesture "
+                                                       "(hand: its old, deprecated name)")
     serial_port: str = "/dev/ttyACM0"
     serial_baudrate: int = Field(115200, gt=0)
 

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 from .devices.base import Command, CommandKind, DeviceState, Direction, GraspState
-from .learner.features import GRIP_AGE, GRIP_WIDTH, HAND_STATE, OBJECT_SIZE, POSITION, RETURNING
+from .learner.features import GESTURE, GRIP_AGE, GRIP_WIDTH, OBJECT_SIZE, POSITION, RETURNING
 from .task import Phase, Task, TaskState
 
 
@@ -67,13 +67,13 @@ class EpisodeTracker:
         truncated = not after.terminal and after.steps >= self.task.spec.max_steps
         return Observed(self.task.mask(after), reward, after.terminal, truncated, presses)
 
-    def features(self, hand_state: int) -> dict[str, float]:
+    def features(self, gesture: int) -> dict[str, float]:
         """The observation every feature set draws from (the learner picks its fields)."""
         spec, s = self.task.spec, self.state
         return {
             GRIP_WIDTH: 0.0 if s.grip is None else spec.grip_widths_mm[s.grip],
             OBJECT_SIZE: spec.object_sizes_mm[s.object_class],
-            HAND_STATE: float(hand_state),
+            GESTURE: float(gesture),
             POSITION: float(s.position),
             RETURNING: 1.0 if s.phase is Phase.RETURNING else 0.0,
             GRIP_AGE: float(self.grip_age),

@@ -35,10 +35,10 @@ from gripdrive.learner import PRODUCT_STEP_REWARD
 from gripdrive.learner.features import (
     CONTEXT_FIELDS,
     FEATURE_SETS,
+    GESTURE,
     GRIP_AGE,
     GRIP_AGE_CAP,
     GRIP_WIDTH,
-    HAND_STATE,
     OBJECT_SIZE,
     POSITION,
     RETURNING,
@@ -82,9 +82,9 @@ class GripSelectEnv(gym.Env):
         self.user: SimulatedUser | None = None
         self.tick = 0
         highs = {GRIP_WIDTH: max(self.task_spec.grip_widths_mm), OBJECT_SIZE: max(self.task_spec.object_sizes_mm),
-                 HAND_STATE: 1.0, POSITION: float(self.task_spec.positions), RETURNING: 1.0,
+                 GESTURE: 1.0, POSITION: float(self.task_spec.positions), RETURNING: 1.0,
                  GRIP_AGE: float(GRIP_AGE_CAP)}
-        lows = {GRIP_WIDTH: 0.0, OBJECT_SIZE: 0.0, HAND_STATE: -1.0, POSITION: 0.0, RETURNING: 0.0, GRIP_AGE: 0.0}
+        lows = {GRIP_WIDTH: 0.0, OBJECT_SIZE: 0.0, GESTURE: -1.0, POSITION: 0.0, RETURNING: 0.0, GRIP_AGE: 0.0}
         self.observation_space = spaces.Box(np.array([lows[f] for f in self.fields], dtype=np.float32),
                                             np.array([highs[f] for f in self.fields], dtype=np.float32),
                                             dtype=np.float32)

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 from gripdrive.config import UserSettings
 from gripdrive.devices.base import DeviceState, GraspState
-from gripdrive.sensing.base import ExplicitFeedback, GestureSensor, HandSample, Press
+from gripdrive.sensing.base import ExplicitFeedback, GestureSample, GestureSensor, Press
 from gripdrive.task import TaskSpec
 
 ROLL_UP_DEG = -90.0
@@ -105,7 +105,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
             raise ValueError("preference needs one grip per object class")
         if clock is not None:
             self.clock = clock
-        self._sample: HandSample | None = None
+        self._sample: GestureSample | None = None
         self._pending: list[Press] = []
         self.object_class = 0
         self.episode = -1
@@ -142,7 +142,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
         self._impatience_due = False
         self._failed_unwanted = False
         if p.rest_at_episode_start:
-            self._sample = HandSample(ROLL_FLAT_DEG + self.rng.gauss(0.0, p.roll_noise_deg), "right", 0.9,
+            self._sample = GestureSample(ROLL_FLAT_DEG + self.rng.gauss(0.0, p.roll_noise_deg), "right", 0.9,
                                       self.clock())
 
     def _another_preference(self) -> tuple[int, ...]:
@@ -205,7 +205,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
         if rng.random() < p.dropout_rate:
             return  # hand out of view: no new sample this tick
         roll = self._target_roll + rng.gauss(0.0, p.roll_noise_deg)
-        self._sample = HandSample(roll, "right", 0.9, self.clock())
+        self._sample = GestureSample(roll, "right", 0.9, self.clock())
 
     def _press(self, rng: random.Random) -> None:
         if rng.random() >= self.profile.press_miss_rate:
@@ -219,7 +219,7 @@ class SimulatedUser(GestureSensor, ExplicitFeedback):
         return ROLL_UP_DEG if liked else ROLL_DOWN_DEG
 
     # ----- GestureSensor / ExplicitFeedback ----------------------------------------------------------------
-    def latest(self) -> HandSample | None:
+    def latest(self) -> GestureSample | None:
         return self._sample
 
     def drain(self) -> list[Press]:

@@ -1,12 +1,12 @@
 import pytest
 
-from gripdrive.sensing import HandSample, HandState, RollClassifier, wrap_deg
+from gripdrive.sensing import Gesture, GestureSample, RollClassifier, wrap_deg
 
-UP, DOWN, UNK = HandState.UP, HandState.DOWN, HandState.UNKNOWN
+UP, DOWN, UNK = Gesture.UP, Gesture.DOWN, Gesture.UNKNOWN
 
 
 def sample(roll, t=0.0, hand="right", conf=0.9):
-    return HandSample(roll, hand, conf, t)
+    return GestureSample(roll, hand, conf, t)
 
 
 @pytest.mark.parametrize("roll,expected", [

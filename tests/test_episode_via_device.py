@@ -2,7 +2,7 @@
 classifier, ending in a PNG of the grasp."""
 
 from gripdrive.devices import Direction, GraspState
-from gripdrive.sensing import HandState, RollClassifier
+from gripdrive.sensing import Gesture, RollClassifier
 from gripdrive.task import TaskSpec
 from sim_devices.device import SimArmDevice
 from sim_devices.user import SimulatedUser, UserProfile
@@ -29,10 +29,10 @@ async def test_episode_with_gestures_and_png(tmp_path):
 
         await do(dev.select_grip(1))  # not the user's choice
         await do(dev.read_state())
-        assert seen[-1] is HandState.DOWN
+        assert seen[-1] is Gesture.DOWN
         await do(dev.select_grip(2))
         await do(dev.read_state())
-        assert seen[-1] is HandState.UP
+        assert seen[-1] is Gesture.UP
         for _ in range(spec.positions):
             state = await do(dev.step(Direction.TOWARD_OBJECT))
         assert state.grasp is GraspState.HELD and state.position == spec.positions

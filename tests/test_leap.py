@@ -5,7 +5,7 @@ import json
 
 import pytest
 
-from gripdrive.sensing import HandState, RollClassifier
+from gripdrive.sensing import Gesture, RollClassifier
 from gripdrive.sensing.leap import LeapWebSocketSensor, parse_frame
 from sim_devices.leap_server import LeapEmulator, hand_json
 
@@ -30,8 +30,8 @@ async def leap():
     await emu.close()
 
 
-@pytest.mark.parametrize("roll,expected", [(-90, HandState.UP), (90, HandState.DOWN), (0, HandState.UNKNOWN),
-                                           (-60, HandState.UP), (179, HandState.UNKNOWN)])
+@pytest.mark.parametrize("roll,expected", [(-90, Gesture.UP), (90, Gesture.DOWN), (0, Gesture.UNKNOWN),
+                                           (-60, Gesture.UP), (179, Gesture.UNKNOWN)])
 async def test_handshake_and_rolls_through_the_classifier(leap, roll, expected):
     emu, sensor, state = leap
     state["roll"] = roll
@@ -61,7 +61,7 @@ async def test_disconnect_is_unknown_within_two_ticks_then_reconnects(leap):
     await until(lambda: sensor.latest() is not None)
     await emu.drop_clients()
     t0 = asyncio.get_running_loop().time()
-    await until(lambda: clf.classify(sensor.latest(), sensor.clock()) is HandState.UNKNOWN, 0.2)
+    await until(lambda: clf.classify(sensor.latest(), sensor.clock()) is Gesture.UNKNOWN, 0.2)
     assert asyncio.get_running_loop().time() - t0 <= 0.2, "UNKNOWN within 2 ticks of 100 ms"
     await until(lambda: sensor.stats["connects"] >= 2)
     await until(lambda: sensor.latest() is not None)
@@ -135,7 +135,7 @@ async def test_the_control_loop_learns_through_the_websocket(tmp_path):
     seen = []
     loop = ControlLoop(device, agent, Task(spec), sensor, user, RollClassifier(), clock,
                        SimEpisodes(device.place_object, user, spec.n_objects, seed=6), rate_hz=100.0,
-                       observers=[UserWatches(user)], on_tick=lambda rec: seen.append(rec["hand_state"]))
+                       observers=[UserWatches(user)], on_tick=lambda rec: seen.append(rec["gesture"]))
     try:
         records = await asyncio.wait_for(loop.run(4), 30)
     finally:
@@ -156,7 +156,7 @@ async def test_the_control_loop_learns_through_the_websocket(tmp_path):
 def test_hostile_frames_are_refused_as_malformed_and_the_reader_goes_on(frame):
     from gripdrive.sensing.leap import LeapWebSocketSensor
 
-    sensor = LeapWebSocketSensor(hand="right")
+    sensor = LeapWebSocketSensor(side="right")
     sensor._on_message(frame)
     assert sensor.stats["malformed"] == 1 and sensor._sample is None
     sensor._on_message('{"hands": [{"type": "right", "palmNormal": [0.0, -1.0, 0.0], "confidence": 1.0}]}')

@@ -148,11 +148,11 @@ def test_lambda_zero_needs_no_trace_array_and_state_fits_64k():
 def test_chosen_action_is_always_allowed(seed, masks, policy):
     agent = SarsaAgent(AgentConfig(n_actions=6, features="siv", policy=policy, epsilon=0.5, seed=seed))
     rng = random.Random(seed)
-    obs = {"grip_width_mm": 50.0, "hand_state": 1}
+    obs = {"grip_width_mm": 50.0, "gesture": 1}
     a = agent.start(obs, masks[0])
     assert masks[0][a]
     for m in masks[1:]:
-        obs = {"grip_width_mm": rng.choice([0.0, 30.0, 90.0]), "hand_state": rng.choice([-1, 0, 1])}
+        obs = {"grip_width_mm": rng.choice([0.0, 30.0, 90.0]), "gesture": rng.choice([-1, 0, 1])}
         a = agent.step(rng.choice([0.0, -1.0]), obs, m)
         assert m[a]
 
@@ -160,15 +160,15 @@ def test_chosen_action_is_always_allowed(seed, masks, policy):
 def test_empty_or_wrong_length_mask_is_refused():
     agent = SarsaAgent(AgentConfig(n_actions=6))
     with pytest.raises(ValueError, match="allows no action"):
-        agent.start({"grip_width_mm": 0, "hand_state": 0}, [0] * 6)
+        agent.start({"grip_width_mm": 0, "gesture": 0}, [0] * 6)
     with pytest.raises(ValueError, match="5 entries"):
-        agent.start({"grip_width_mm": 0, "hand_state": 0}, [1] * 5)
+        agent.start({"grip_width_mm": 0, "gesture": 0}, [1] * 5)
 
 
 def test_same_seed_same_actions_and_ties_are_broken_at_random():
     def actions(seed):
         agent = SarsaAgent(AgentConfig(n_actions=6, epsilon=0.0, seed=seed))
-        obs = {"grip_width_mm": 0.0, "hand_state": 0}
+        obs = {"grip_width_mm": 0.0, "gesture": 0}
         out = [agent.start(obs, [1, 1, 1, 1, 0, 0])]
         out += [agent.step(0.0, obs, [1, 1, 1, 1, 0, 0]) for _ in range(40)]
         return out
@@ -197,10 +197,10 @@ def test_the_cached_q_of_the_last_action_matches_a_fresh_sum():
     """λ = 0 keeps Q(last state, last action) up to date instead of recomputing it each step."""
     agent = SarsaAgent(AgentConfig(n_actions=6, features="siv", epsilon=0.3, seed=9))
     rng = random.Random(2)
-    obs = {"grip_width_mm": 0.0, "hand_state": 0}
+    obs = {"grip_width_mm": 0.0, "gesture": 0}
     agent.start(obs, [1, 1, 1, 1, 0, 0])
     for _ in range(500):
-        obs = {"grip_width_mm": rng.choice([30.0, 50.0, 70.0, 90.0]), "hand_state": rng.choice([-1, 0, 1])}
+        obs = {"grip_width_mm": rng.choice([30.0, 50.0, 70.0, 90.0]), "gesture": rng.choice([-1, 0, 1])}
         agent.step(rng.choice([0.0, 0.0, -1.0]), obs, [1, 1, 1, 1, 1, 1])
         fresh = float(agent.weights[agent.last_action, agent.last_features].sum())
         assert agent.q_last == pytest.approx(fresh, abs=1e-12)
@@ -215,7 +215,7 @@ def test_extra_tilings_spread_a_gesture_lesson_across_grips_and_leave_gestureles
         with_group = AgentConfig(n_actions=6, features=features, **PRODUCT_LEARNER)
         assert with_group.n_active == AgentConfig(n_actions=6, features=features, **plain).n_active == 5
     assert siv.config.n_active == 2 * 4 + 1
-    out = {"hand_state": -1.0, "position": 2.0, "returning": 0.0, "grip_age": 5.0}
+    out = {"gesture": -1.0, "position": 2.0, "returning": 0.0, "grip_age": 5.0}
     toward_object = siv.start({**out, "grip_width_mm": 30.0}, [0, 0, 0, 0, 1, 0])
     siv.end(-1.0)  # heading out with grip 1 under a thumbs down: pressed
     other_grip = siv.q_values({**out, "grip_width_mm": 70.0})[toward_object]
@@ -244,7 +244,7 @@ class NumpyOnly(importlib.abc.MetaPathFinder):
 sys.meta_path.insert(0, NumpyOnly())
 from gripdrive.learner import PRODUCT_LEARNER, AgentConfig, SarsaAgent, load, save
 agent = SarsaAgent(AgentConfig(n_actions=6, features="siv", **PRODUCT_LEARNER))
-obs = {{"grip_width_mm": 0.0, "hand_state": 0, "position": 0, "returning": 0, "grip_age": 0}}
+obs = {{"grip_width_mm": 0.0, "gesture": 0, "position": 0, "returning": 0, "grip_age": 0}}
 a = agent.start(obs, [1, 1, 1, 1, 0, 0])
 a = agent.step(-0.1, {{**obs, "grip_width_mm": 50.0}}, [1, 1, 1, 1, 1, 0])
 agent.end(-1.0)

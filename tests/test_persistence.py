@@ -6,10 +6,10 @@ from gripdrive.learner import AgentConfig, LearnerFileError, SarsaAgent, load, p
 
 def trained_agent(seed=1, **kw):
     agent = SarsaAgent(AgentConfig(n_actions=6, seed=seed, **kw))
-    obs = {"grip_width_mm": 0.0, "hand_state": 0}
+    obs = {"grip_width_mm": 0.0, "gesture": 0}
     a = agent.start(obs, [1, 1, 1, 1, 0, 0])
     for t in range(30):
-        obs = {"grip_width_mm": 30.0 + 20 * (t % 4), "hand_state": (t % 3) - 1}
+        obs = {"grip_width_mm": 30.0 + 20 * (t % 4), "gesture": (t % 3) - 1}
         a = agent.step(-1.0 if a == 4 else 0.0, obs, [1, 1, 1, 1, 1, 0])
     return agent
 
@@ -22,7 +22,7 @@ def test_save_load_round_trips_bit_for_bit_and_continues_identically(tmp_path, k
     assert np.array_equal(agent.weights, clone.weights)
     assert agent.coder.iht.items() == clone.coder.iht.items()
     assert agent.rng.getstate() == clone.rng.getstate()
-    obs = {"grip_width_mm": 90.0, "hand_state": 1}
+    obs = {"grip_width_mm": 90.0, "gesture": 1}
     seq = [x.step(0.0, obs, [1, 1, 1, 1, 1, 0]) for x in (agent, clone) for _ in range(1)]
     assert seq[0] == seq[1]
     for _ in range(20):
@@ -33,7 +33,7 @@ def test_save_load_round_trips_bit_for_bit_and_continues_identically(tmp_path, k
 def test_tile_indices_survive_save_load(tmp_path):
     agent = trained_agent()
     clone = load(save(agent, tmp_path / "a.npz"))
-    new_obs = {"grip_width_mm": 500.0, "hand_state": 1}  # unseen: gets the same next index in both
+    new_obs = {"grip_width_mm": 500.0, "gesture": 1}  # unseen: gets the same next index in both
     assert list(agent.active_features(new_obs)) == list(clone.active_features(new_obs))
 
 
@@ -77,3 +77,19 @@ def test_a_crash_while_writing_leaves_the_old_file_intact(tmp_path, monkeypatch)
         save(trained_agent(seed=2), path)
     assert path.read_bytes() == before
     assert [p.name for p in tmp_path.iterdir()] == ["a.npz"], "no temporary file left behind"
+
+
+def test_a_file_and_a_host_using_the_old_name_hand_state_still_work(tmp_path):
+    """Renamed field (hand_state -> gesture): old learner files load, old observations are read, with a warning."""
+    from gripdrive.learner import PRODUCT_LEARNER
+    agent = SarsaAgent(AgentConfig(n_actions=6, seed=3, **PRODUCT_LEARNER))
+    header = agent.config.to_dict()
+    old = {**header, "extra_tilings": [["hand_state" if f == "gesture" else f for f in g]
+                                       for g in header["extra_tilings"]]}
+    assert SarsaAgent.config_from_dict(old) == agent.config
+    obs = {"grip_width_mm": 30.0, "position": 0, "returning": 0, "grip_age": 2}
+    with pytest.warns(DeprecationWarning, match="'hand_state' is now 'gesture'"):
+        old_x = agent.active_features({**obs, "hand_state": 1})
+    assert list(old_x) == list(agent.active_features({**obs, "gesture": 1}))
+    with pytest.raises(KeyError, match="gesture"):
+        agent.active_features(obs)

@@ -46,9 +46,9 @@ async def test_an_episodes_first_state_sees_the_users_hand_now_not_the_last_verd
     starts = [t for t in ticks if t["command"] != "HOME" and t["tick"] - 1 in
               {u["tick"] for u in ticks if u["command"] == "HOME"}]
     assert len(starts) >= 10
-    assert all(t["hand_state"] == 0 for t in starts), "a start state carried the previous episode's verdict"
+    assert all(t["gesture"] == 0 for t in starts), "a start state carried the previous episode's verdict"
     ends = [t for t in ticks if t["command"] == "HOME"]
-    assert any(t["hand_state"] != 0 for t in ends), "the test needs episodes that end with a verdict shown"
+    assert any(t["gesture"] != 0 for t in ends), "the test needs episodes that end with a verdict shown"
 
 
 async def test_non_finite_values_never_crash_the_loop(caplog):

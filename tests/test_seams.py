@@ -16,7 +16,7 @@ from gripdrive.config import parse_settings
 from gripdrive.control import ControlLoop
 from gripdrive.devices.base import Capabilities, Command, Device, DeviceState
 from gripdrive.learner import LEARNERS, load, make_learner, save
-from gripdrive.sensing import HandState
+from gripdrive.sensing import Gesture
 from gripdrive.sensing.registry import CLASSIFIERS, make_classifier
 from gripdrive.task import Task, TaskSpec
 from sim_devices.device import SimArmDevice
@@ -93,8 +93,8 @@ class ThresholdClassifier:
 
     def classify(self, sample, now):
         if sample is None:
-            return HandState.UNKNOWN
-        return HandState.UP if sample.roll_deg < self.threshold_deg else HandState.DOWN
+            return Gesture.UNKNOWN
+        return Gesture.UP if sample.roll_deg < self.threshold_deg else Gesture.DOWN
 
 
 # ----- a hand driver: a toy hand with the kinematic rules -------------------------------------------------------

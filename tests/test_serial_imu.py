@@ -3,7 +3,7 @@ from collections import Counter
 
 import pytest
 
-from gripdrive.sensing import HandState, RollClassifier
+from gripdrive.sensing import Gesture, RollClassifier
 from gripdrive.sensing.serial_imu import LineError, LineReader, SerialRollSensor, format_line, parse_line
 from sim_devices.serial_imu import SerialImuEmulator
 
@@ -44,7 +44,7 @@ async def test_sensor_against_the_emulator_with_garbage_on_the_line():
     await sensor.start()
     try:
         await until(lambda: sensor.stats["samples"] > 20)
-        assert RollClassifier().classify(sensor.latest(), sensor.clock()) is HandState.UP
+        assert RollClassifier().classify(sensor.latest(), sensor.clock()) is Gesture.UP
         state["roll"] = 90.0
         await until(lambda: sensor.latest() is not None and sensor.latest().roll_deg == 90.0)
         bad = sum(v for k, v in sensor.stats.items() if k.startswith("bad_") or k in ("partial_lines",

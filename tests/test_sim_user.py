@@ -1,7 +1,7 @@
 import statistics
 
 from gripdrive.devices.base import DeviceState, GraspState
-from gripdrive.sensing import HandState, RollClassifier
+from gripdrive.sensing import Gesture, RollClassifier
 from gripdrive.task import TaskSpec
 from sim_devices.user import SimulatedUser, UserProfile
 
@@ -68,7 +68,7 @@ def test_gesture_error_rate_through_the_real_classifier():
         user.watch(DeviceState(position=0, grip=1), 0)
         t[0] = 0.1
         user.watch(DeviceState(position=0, grip=1), 1)
-        if classifier.classify(user.latest(), now=0.1) is not HandState.UP:
+        if classifier.classify(user.latest(), now=0.1) is not Gesture.UP:
             wrong += 1
     assert abs(wrong / n - 0.2) < 0.04
 

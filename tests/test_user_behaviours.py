@@ -1,7 +1,7 @@
 """The simulated user's behaviours added after the first build, each pinned by a scripted episode."""
 
 from gripdrive.devices.base import DeviceState, GraspState
-from gripdrive.sensing import HandState, RollClassifier
+from gripdrive.sensing import Gesture, RollClassifier
 from gripdrive.task import TaskSpec
 from sim_devices.user import SimulatedUser, UserProfile
 
@@ -80,16 +80,16 @@ def test_a_gesture_slip_is_corrected_within_the_flip_ticks():
     for t in range(6):
         user.watch(DeviceState(position=0, grip=1), t)  # the wanted grip
         seen.append(classifier.classify(user.latest(), 0.0))
-    assert seen == [HandState.UNKNOWN, HandState.DOWN, HandState.DOWN, HandState.UP, HandState.UP, HandState.UP]
+    assert seen == [Gesture.UNKNOWN, Gesture.DOWN, Gesture.DOWN, Gesture.UP, Gesture.UP, Gesture.UP]
 
 
 def test_a_new_episode_starts_with_the_users_hand_at_rest():
     user = user_with(gesture_delay_ticks=(0, 0), roll_noise_deg=0.0)
     user.watch(DeviceState(position=0, grip=0), 0)
-    assert RollClassifier().classify(user.latest(), 0.0) is HandState.DOWN
+    assert RollClassifier().classify(user.latest(), 0.0) is Gesture.DOWN
     user.begin_episode(1, 0)
-    assert RollClassifier().classify(user.latest(), 0.0) is HandState.UNKNOWN
+    assert RollClassifier().classify(user.latest(), 0.0) is Gesture.UNKNOWN
     old = user_with(gesture_delay_ticks=(0, 0), roll_noise_deg=0.0, rest_at_episode_start=False)
     old.watch(DeviceState(position=0, grip=0), 0)
     old.begin_episode(1, 0)
-    assert RollClassifier().classify(old.latest(), 0.0) is HandState.DOWN  # the first build's stale verdict
+    assert RollClassifier().classify(old.latest(), 0.0) is Gesture.DOWN  # the first build's stale verdict

@@ -8,7 +8,7 @@ Schema (version 1), one JSON object per line, by ``type``:
   preferred one; null if unknown or not grasped), ``steps`` (learner actions), ``presses``, ``reward``
   (sum over the episode), ``outcome`` (grasped | truncated | aborted).
 * ``tick`` (with ``--log-ticks``): ``tick``, ``episode``, ``t`` (clock seconds), ``position``, ``grip``,
-  ``hand_state`` (-1/0/1), ``presses`` (this tick), ``reward``, ``action`` (name or null), ``command``.
+  ``gesture`` (-1/0/1), ``presses`` (this tick), ``reward``, ``action`` (name or null), ``command``.
 * ``summary``: the run's summary (as ``--json`` prints it).
 Every seed figure (steps, presses, reward per agent, run and episode) is a sum or mean over ``episode``
 records.

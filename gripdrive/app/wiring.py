@@ -173,7 +173,7 @@ async def _leap(settings: Settings, stack: AsyncExitStack, address: str | None, 
                 ) -> GestureSensor:
     from ..sensing.leap import LeapWebSocketSensor
 
-    hand = settings.sensor.hand
+    hand = settings.sensor.side
     url = address
     if url is None and feed is not None:
         from sim_devices.leap_server import LeapEmulator
@@ -186,7 +186,7 @@ async def _leap(settings: Settings, stack: AsyncExitStack, address: str | None, 
         await emulator.start()
         stack.push_async_callback(emulator.close)
         url = emulator.url
-    return LeapWebSocketSensor(url or settings.sensor.leap_url, hand=hand)
+    return LeapWebSocketSensor(url or settings.sensor.leap_url, side=hand)
 
 
 async def _serial(settings: Settings, stack: AsyncExitStack, address: str | None, feed: RollFeed | None
@@ -206,14 +206,14 @@ async def _serial(settings: Settings, stack: AsyncExitStack, address: str | None
         stack.push_async_callback(imu.close)
         port = imu.url
     return SerialRollSensor(port or settings.sensor.serial_port, settings.sensor.serial_baudrate,
-                            hand=settings.sensor.hand)
+                            side=settings.sensor.side)
 
 
 async def _leapc(settings: Settings, stack: AsyncExitStack, address: str | None, feed: RollFeed | None
                  ) -> GestureSensor:
     from ..sensing.leap import LeapCSensor
 
-    return LeapCSensor(hand=settings.sensor.hand)
+    return LeapCSensor(side=settings.sensor.side)
 
 
 SensorBuilder = Callable[[Settings, AsyncExitStack, "str | None", "RollFeed | None"], Awaitable[GestureSensor]]

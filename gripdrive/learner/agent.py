@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import operator
 import random
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, ClassVar, Literal
@@ -29,7 +30,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from . import policies
-from .features import DEFAULT_TILE_WIDTHS, FeatureSet
+from .features import DEFAULT_TILE_WIDTHS, RENAMED_FIELDS, FeatureSet, renamed
 from .tiles import IndexHashTable, TileCoder
 
 TraceKind = Literal["accumulating", "replacing", "true_online"]
@@ -123,6 +124,12 @@ class SarsaAgent:
 
     @classmethod
     def config_from_dict(cls, d: Mapping[str, Any]) -> AgentConfig:
+        d = dict(d)  # a file written before a field was renamed names it the old way
+        if isinstance(d.get("tile_widths"), Mapping):
+            d["tile_widths"] = {renamed(k): v for k, v in d["tile_widths"].items()}
+        if isinstance(d.get("extra_tilings"), (list, tuple)):
+            d["extra_tilings"] = [[renamed(f) for f in g] if isinstance(g, (list, tuple)) else g
+                                  for g in d["extra_tilings"]]
         return AgentConfig(**d)
 
     def __init__(self, config: AgentConfig) -> None:
@@ -153,6 +160,7 @@ class SarsaAgent:
         self.last_action: int | None = None
         self.q_old = 0.0
         self.episodes = 0
+        self._warned_renamed = False
         self.steps = 0
         self.nonfinite_q = 0  # decisions taken while some Q value was NaN or infinite (see _select)
 
@@ -219,6 +227,13 @@ class SarsaAgent:
         try:
             key = self._read_obs(obs)
         except KeyError as e:
+            old = [o for o, new in RENAMED_FIELDS.items() if new == e.args[0] and o in obs]
+            if old:  # a host still filling the old name: accepted for one version
+                if not self._warned_renamed:
+                    warnings.warn(f"observation field {old[0]!r} is now {e.args[0]!r}", DeprecationWarning,
+                                  stacklevel=2)
+                    self._warned_renamed = True
+                return self.active_features({**obs, e.args[0]: obs[old[0]]})
             raise KeyError(f"observation lacks {e.args[0]!r}, needed by feature set "
                            f"{self.features.name!r}") from None
         x = self._x_cache.get(key)

@@ -19,24 +19,26 @@ from dataclasses import dataclass
 
 GRIP_WIDTH = "grip_width_mm"
 OBJECT_SIZE = "object_size_mm"
-HAND_STATE = "hand_state"  # +1 thumbs up, -1 thumbs down, 0 unknown
+GESTURE = "gesture"  # +1 thumbs up, -1 thumbs down, 0 unknown
 POSITION = "position"  # steps from the station, 0..K
 RETURNING = "returning"  # 1 while the way back is forced (after a press or a failed grasp), else 0
 GRIP_AGE = "grip_age"  # ticks since the grip last changed
 GRIP_AGE_CAP = 5  # longer than any user's reaction delay in the studies: later ticks look alike
 
 CONTEXT_FIELDS = (POSITION, RETURNING, GRIP_AGE)
+# Old field names, still read (learner files, a host's observations) for one version; say the new one.
+RENAMED_FIELDS: dict[str, str] = {"hand_state": GESTURE}
 # Observed values are clipped into these ranges before tiling (unlisted fields are not clipped).
 FIELD_RANGES: dict[str, tuple[float, float]] = {GRIP_AGE: (0.0, float(GRIP_AGE_CAP)), RETURNING: (0.0, 1.0)}
 
 # Default tile widths: values one width apart never share a tile (tiles3 semantics), so the seed's
 # grips (20 mm apart), objects and the three hand states are told apart exactly.
-DEFAULT_TILE_WIDTHS: dict[str, float] = {GRIP_WIDTH: 20.0, OBJECT_SIZE: 20.0, HAND_STATE: 1.0, POSITION: 1.0,
+DEFAULT_TILE_WIDTHS: dict[str, float] = {GRIP_WIDTH: 20.0, OBJECT_SIZE: 20.0, GESTURE: 1.0, POSITION: 1.0,
                                          RETURNING: 1.0, GRIP_AGE: 1.0}
 
 FEATURE_SETS: dict[str, tuple[str, ...]] = {
     "baseline": (GRIP_WIDTH, OBJECT_SIZE),
-    "siv": (GRIP_WIDTH, HAND_STATE),
+    "siv": (GRIP_WIDTH, GESTURE),
     "nosiv": (GRIP_WIDTH,),
 }
 
@@ -83,6 +85,11 @@ class FeatureSet:
                 raise KeyError(f"observation lacks {f!r}, needed by feature set {self.name!r}") from None
             out.append(clip_field(f, v) / w)
         return out
+
+
+def renamed(name: str) -> str:
+    """The current name of a field that may be spelled the old way (``RENAMED_FIELDS``)."""
+    return RENAMED_FIELDS.get(name, name)
 
 
 def clip_field(name: str, value: float) -> float:

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .features import CONTEXT_FIELDS, GRIP_AGE, HAND_STATE, POSITION, RETURNING
+from .features import CONTEXT_FIELDS, GESTURE, GRIP_AGE, POSITION, RETURNING
 
 PRODUCT_STEP_REWARD = -0.1
 
@@ -39,5 +39,5 @@ PRODUCT_LEARNER: dict[str, Any] = {
     "table_size": 4096,
     "tile_widths": {GRIP_AGE: 2.0},
     "numtilings": 4,
-    "extra_tilings": ((HAND_STATE, POSITION, RETURNING, GRIP_AGE),),
+    "extra_tilings": ((GESTURE, POSITION, RETURNING, GRIP_AGE),),
 }

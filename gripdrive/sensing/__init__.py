@@ -3,10 +3,10 @@
 from .base import (
     CombinedFeedback,
     ExplicitFeedback,
+    Gesture,
     GestureClassifier,
+    GestureSample,
     GestureSensor,
-    HandSample,
-    HandState,
     Press,
     PressQueue,
     RollClassifier,
@@ -14,5 +14,5 @@ from .base import (
     wrap_deg,
 )
 
-__all__ = ["CombinedFeedback", "ExplicitFeedback", "GestureClassifier", "GestureSensor", "HandSample", "HandState",
+__all__ = ["CombinedFeedback", "ExplicitFeedback", "GestureClassifier", "GestureSensor", "GestureSample", "Gesture",
            "Press", "PressQueue", "RollClassifier", "SensorError", "wrap_deg"]

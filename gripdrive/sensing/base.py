@@ -16,14 +16,14 @@ from collections.abc import AsyncIterator, Callable
 from dataclasses import dataclass
 from typing import Any, Literal, Protocol
 
-Hand = Literal["left", "right"]
+Side = Literal["left", "right"]
 
 
 class SensorError(Exception):
     """Base of gesture-sensor errors (a missing optional driver, a bad port, ...)."""
 
 
-class HandState(enum.IntEnum):
+class Gesture(enum.IntEnum):
     """The learner sees the value: +1 up, -1 down, 0 unknown."""
 
     DOWN = -1
@@ -32,9 +32,9 @@ class HandState(enum.IntEnum):
 
 
 @dataclass(frozen=True)
-class HandSample:
+class GestureSample:
     roll_deg: float
-    hand: Hand
+    side: Side
     confidence: float
     t: float  # seconds on the reader's monotonic clock
 
@@ -67,12 +67,12 @@ class GestureClassifier(Protocol):
     ``CLASSIFIERS`` (gripdrive.sensing.registry), chosen by ``[classifier] kind``.
     """
 
-    def classify(self, sample: Any, now: float) -> HandState: ...
+    def classify(self, sample: Any, now: float) -> Gesture: ...
 
 
 @dataclass
 class RollClassifier:
-    """Roll → HandState with hysteresis, a confidence floor and staleness (a GestureClassifier)."""
+    """Roll → Gesture with hysteresis, a confidence floor and staleness (a GestureClassifier)."""
 
     up_min_deg: float = -135.0
     up_max_deg: float = -45.0
@@ -84,7 +84,7 @@ class RollClassifier:
     mirror_left: bool = True
 
     def __post_init__(self) -> None:
-        self.state = HandState.UNKNOWN
+        self.state = Gesture.UNKNOWN
 
     @classmethod
     def from_settings(cls, settings: object) -> RollClassifier:
@@ -92,23 +92,23 @@ class RollClassifier:
                   "min_confidence", "stale_after_s")
         return cls(**{f: getattr(settings, f) for f in fields})
 
-    def classify(self, sample: HandSample | None, now: float) -> HandState:
+    def classify(self, sample: GestureSample | None, now: float) -> Gesture:
         if sample is None or now - sample.t > self.stale_after_s or sample.confidence < self.min_confidence:
-            self.state = HandState.UNKNOWN
+            self.state = Gesture.UNKNOWN
             return self.state
-        roll = wrap_deg(-sample.roll_deg if self.mirror_left and sample.hand == "left" else sample.roll_deg)
+        roll = wrap_deg(-sample.roll_deg if self.mirror_left and sample.side == "left" else sample.roll_deg)
         h = self.hysteresis_deg
         # Staying in a state needs only the widened interval; entering one needs the nominal interval.
-        if self.state is HandState.UP and _inside(roll, self.up_min_deg - h, self.up_max_deg + h):
+        if self.state is Gesture.UP and _inside(roll, self.up_min_deg - h, self.up_max_deg + h):
             return self.state
-        if self.state is HandState.DOWN and _inside(roll, self.down_min_deg - h, self.down_max_deg + h):
+        if self.state is Gesture.DOWN and _inside(roll, self.down_min_deg - h, self.down_max_deg + h):
             return self.state
         if _inside(roll, self.up_min_deg, self.up_max_deg):
-            self.state = HandState.UP
+            self.state = Gesture.UP
         elif _inside(roll, self.down_min_deg, self.down_max_deg):
-            self.state = HandState.DOWN
+            self.state = Gesture.DOWN
         else:
-            self.state = HandState.UNKNOWN
+            self.state = Gesture.UNKNOWN
         return self.state
 
 
@@ -118,7 +118,7 @@ class GestureSensor(ABC):
     clock: Callable[[], float] = time.monotonic
 
     @abstractmethod
-    def latest(self) -> HandSample | None:
+    def latest(self) -> GestureSample | None:
         """The newest sample, or None if none was ever received. Never blocks."""
 
     async def start(self) -> None:
@@ -132,7 +132,7 @@ class GestureSensor(ABC):
         first connected) and ``disconnects``. Default: a sensor that cannot be lost."""
         return {"outage_s": 0.0, "disconnects": 0}
 
-    async def stream(self, period_s: float = 0.01) -> AsyncIterator[HandSample]:
+    async def stream(self, period_s: float = 0.01) -> AsyncIterator[GestureSample]:
         """Yield each new sample (by timestamp) as it arrives; polls ``latest`` every ``period_s``."""
         last_t = None
         while True:

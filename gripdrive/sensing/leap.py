@@ -22,7 +22,7 @@ from collections import Counter
 from collections.abc import Callable
 from typing import Any
 
-from .base import GestureSensor, Hand, HandSample, SensorError
+from .base import GestureSample, GestureSensor, SensorError, Side
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +34,7 @@ def roll_from_normal(normal: Any) -> float:
     return math.degrees(math.atan2(nx, -ny))
 
 
-def parse_frame(text: str | bytes, hand: Hand, now: float) -> HandSample | None:
+def parse_frame(text: str | bytes, side: Side, now: float) -> GestureSample | None:
     """The configured hand's sample from one v6 frame; None if that hand is not in view.
 
     Raises ValueError for anything that is not a well-formed tracking frame.
@@ -49,7 +49,7 @@ def parse_frame(text: str | bytes, hand: Hand, now: float) -> HandSample | None:
     if not isinstance(hands, list):
         raise ValueError("hands is not a list")
     for h in hands:
-        if not isinstance(h, dict) or h.get("type") != hand:
+        if not isinstance(h, dict) or h.get("type") != side:
             continue
         normal = h.get("palmNormal")
         # Numbers, not booleans (True is an int to Python), finite and of a unit vector's size.
@@ -60,27 +60,27 @@ def parse_frame(text: str | bytes, hand: Hand, now: float) -> HandSample | None:
         confidence = h.get("confidence", 1.0)
         if isinstance(confidence, bool) or not isinstance(confidence, int | float) or not 0.0 <= confidence <= 1.0:
             raise ValueError("confidence outside 0..1")
-        return HandSample(roll_from_normal(normal), hand, float(confidence), now)
+        return GestureSample(roll_from_normal(normal), side, float(confidence), now)
     return None
 
 
 class LeapWebSocketSensor(GestureSensor):
-    def __init__(self, url: str = DEFAULT_URL, hand: Hand = "right", max_frame_bytes: int = 256 * 1024,
+    def __init__(self, url: str = DEFAULT_URL, side: Side = "right", max_frame_bytes: int = 256 * 1024,
                  backoff_s: tuple[float, float] = (0.1, 2.0), open_timeout_s: float = 2.0,
                  clock: Callable[[], float] = time.monotonic) -> None:
-        self.url, self.hand = url, hand
+        self.url, self.side = url, side
         self.max_frame_bytes = max_frame_bytes
         self.backoff_s = backoff_s
         self.open_timeout_s = open_timeout_s
         self.clock = clock
         self.stats: Counter[str] = Counter()
         self.connected = False
-        self._sample: HandSample | None = None
+        self._sample: GestureSample | None = None
         self._task: asyncio.Task[None] | None = None
         self._lost_at: float | None = None  # when the link was lost after having been up
         self._outage_s = 0.0
 
-    def latest(self) -> HandSample | None:
+    def latest(self) -> GestureSample | None:
         return self._sample if self.connected else None
 
     async def start(self) -> None:
@@ -162,7 +162,7 @@ class LeapWebSocketSensor(GestureSensor):
 
     def _on_message(self, message: str | bytes) -> None:
         try:
-            sample = parse_frame(message, self.hand, self.clock())
+            sample = parse_frame(message, self.side, self.clock())
         except (ValueError, TypeError, KeyError, OverflowError, RecursionError):
             self.stats["malformed"] += 1
             return
@@ -180,7 +180,7 @@ class LeapCSensor(GestureSensor):
     The bindings call the listener from their own thread; the newest sample is handed over by assignment.
     """
 
-    def __init__(self, hand: Hand = "right", clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self, side: Side = "right", clock: Callable[[], float] = time.monotonic) -> None:
         try:
             import leap  # type: ignore[import-not-found]
         except ImportError:
@@ -188,11 +188,11 @@ class LeapCSensor(GestureSensor):
                               "tracking service and https://github.com/ultraleap/leapc-python-bindings "
                               "(module 'leap'), or use --sensor leap (WebSocket)") from None
         self._leap = leap
-        self.hand, self.clock = hand, clock
-        self._sample: HandSample | None = None
+        self.side, self.clock = side, clock
+        self._sample: GestureSample | None = None
         self._connection: Any = None
 
-    def latest(self) -> HandSample | None:
+    def latest(self) -> GestureSample | None:
         return self._sample
 
     async def start(self) -> None:
@@ -204,9 +204,9 @@ class LeapCSensor(GestureSensor):
                 sample = None
                 for h in event.hands:
                     kind = "left" if str(h.type).lower().endswith("left") else "right"
-                    if kind == sensor.hand:
+                    if kind == sensor.side:
                         n = h.palm.normal
-                        sample = HandSample(roll_from_normal((n.x, n.y, n.z)), kind, float(h.confidence),
+                        sample = GestureSample(roll_from_normal((n.x, n.y, n.z)), kind, float(h.confidence),
                                             sensor.clock())
                 sensor._sample = sample
 

@@ -22,7 +22,7 @@ import time
 from collections import Counter
 from collections.abc import Callable
 
-from .base import GestureSensor, Hand, HandSample
+from .base import GestureSample, GestureSensor, Side
 
 MAX_LINE = 80
 
@@ -113,17 +113,17 @@ class LineReader:
 class SerialRollSensor(GestureSensor):
     """Reads in a thread (pyserial is blocking); the newest sample is handed over by assignment."""
 
-    def __init__(self, port: str, baudrate: int = 115200, hand: Hand = "right",
+    def __init__(self, port: str, baudrate: int = 115200, side: Side = "right",
                  clock: Callable[[], float] = time.monotonic, reconnect_s: float = 0.5) -> None:
-        self.port, self.baudrate, self.hand, self.clock = port, baudrate, hand, clock
+        self.port, self.baudrate, self.side, self.clock = port, baudrate, side, clock
         self.reconnect_s = reconnect_s
         self.stats: Counter[str] = Counter()
-        self._sample: HandSample | None = None
+        self._sample: GestureSample | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_seq: int | None = None
 
-    def latest(self) -> HandSample | None:
+    def latest(self) -> GestureSample | None:
         return self._sample
 
     async def start(self) -> None:
@@ -178,5 +178,5 @@ class SerialRollSensor(GestureSensor):
             if gap and gap < 0x8000:
                 self.stats["lost_samples"] += gap
         self._last_seq = seq
-        self._sample = None if roll is None else HandSample(roll, self.hand, float(conf or 0.0), self.clock())
+        self._sample = None if roll is None else GestureSample(roll, self.side, float(conf or 0.0), self.clock())
 
