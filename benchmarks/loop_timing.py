@@ -1,7 +1,8 @@
-"""Wake lateness of the 10 Hz loop's clock, against a plain asyncio deadline loop, optionally with the other
-core loaded. Prints JSON.
+"""Wake lateness of the 10 Hz loop's clock against a plain asyncio deadline loop (and the first build's
+spinning clock), in the same run, optionally with the other core loaded. Prints JSON.
 
-Usage: python benchmarks/loop_timing.py [--ticks 3000] [--rate 10] [--load]
+Usage: python benchmarks/loop_timing.py [--ticks 3000] [--rate 10] [--load [N]] [--block 20]
+The clocks take turns in blocks of ``--block`` ticks, so each sees the same machine (load, other work).
 Drift check: tick k must start within 1 ms of t0 + k * period (reported as max |start - deadline|).
 """
 
@@ -13,8 +14,11 @@ import json
 import multiprocessing as mp
 import statistics
 import time
+from collections.abc import Awaitable, Callable
 
-from gripdrive.clock import RealClock, raise_priority
+from gripdrive.clock import RealClock, SpinClock, raise_priority
+
+SleepUntil = Callable[[float], Awaitable[None]]
 
 
 def burn(stop) -> None:  # type: ignore[no-untyped-def]
@@ -24,57 +28,69 @@ def burn(stop) -> None:  # type: ignore[no-untyped-def]
             x += i * i
 
 
-async def measure(sleep_until, ticks: int, period: float) -> dict[str, float]:
-    late = []
+async def plain_sleep_until(deadline: float) -> None:
+    await asyncio.sleep(max(0.0, deadline - time.monotonic()))
+
+
+async def measure(clocks: dict[str, SleepUntil], ticks: int, period: float, block: int) -> dict[str, list[float]]:
+    late: dict[str, list[float]] = {name: [] for name in clocks}
     t0 = time.monotonic() + 0.05
-    for k in range(ticks):
-        deadline = t0 + k * period
-        await sleep_until(deadline)
-        late.append(time.monotonic() - deadline)
-        # a little work, like a tick (learner step + a device round trip are ~0.1-3 ms)
-        end = time.perf_counter() + 0.0005
-        while time.perf_counter() < end:
-            pass
+    k = 0
+    for _ in range(0, ticks, block):
+        for name, sleep_until in clocks.items():
+            for _ in range(block):
+                deadline = t0 + k * period
+                await sleep_until(deadline)
+                late[name].append(time.monotonic() - deadline)
+                # a little work, like a tick (learner step + a device round trip are ~0.1-3 ms)
+                end = time.perf_counter() + 0.0005
+                while time.perf_counter() < end:
+                    pass
+                k += 1
+    return late
+
+
+def summary(late: list[float]) -> dict[str, float]:
     s = sorted(late)
 
     def pct(q: float) -> float:
         return s[min(len(s) - 1, int(round(q * (len(s) - 1))))] * 1e3
 
-    return {"p50_ms": round(pct(0.5), 3), "p99_ms": round(pct(0.99), 3), "max_ms": round(s[-1] * 1e3, 3),
-            "mean_ms": round(statistics.fmean(late) * 1e3, 3),
+    return {"ticks": len(s), "p50_ms": round(pct(0.5), 3), "p99_ms": round(pct(0.99), 3),
+            "max_ms": round(s[-1] * 1e3, 3), "mean_ms": round(statistics.fmean(late) * 1e3, 3),
             "max_abs_start_error_ms": round(max(abs(x) for x in late) * 1e3, 3)}
-
-
-async def plain_sleep_until(deadline: float) -> None:
-    await asyncio.sleep(max(0.0, deadline - time.monotonic()))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--ticks", type=int, default=3000)
+    ap.add_argument("--ticks", type=int, default=3000, help="ticks per clock")
     ap.add_argument("--rate", type=float, default=10.0)
-    ap.add_argument("--load", action="store_true", help="keep the other core busy")
-    ap.add_argument("--spin-ms", type=float, default=2.0)
+    ap.add_argument("--block", type=int, default=20, help="ticks in a row per clock before the next takes over")
+    ap.add_argument("--load", type=int, nargs="?", const=1, default=0, metavar="N",
+                    help="N busy processes beside the loop (1: the other core of two busy; 2: every core)")
     ap.add_argument("--fifo", type=int, default=None, help="SCHED_FIFO priority for the loop (needs root)")
     args = ap.parse_args()
     period = 1.0 / args.rate
     stop = mp.Event()
-    procs = [mp.Process(target=burn, args=(stop,), daemon=True)] if args.load else []
+    procs = [mp.Process(target=burn, args=(stop,), daemon=True) for _ in range(args.load)]
     for p in procs:
         p.start()
     scheduling = raise_priority(args.fifo)
+    clocks: dict[str, SleepUntil] = {"gripdrive_clock": RealClock().sleep_until,
+                                     "thread_only": RealClock(spin_s=0.0).sleep_until,
+                                     "first_build_spin": SpinClock().sleep_until,
+                                     "plain_asyncio_sleep": plain_sleep_until}
     try:
-        clock = RealClock(spin_s=args.spin_ms / 1e3)
-        ours = asyncio.run(measure(clock.sleep_until, args.ticks, period))
-        plain = asyncio.run(measure(plain_sleep_until, min(args.ticks, 1000), period))
+        late = asyncio.run(measure(clocks, args.ticks, period, args.block))
     finally:
         stop.set()
         for p in procs:
             p.join(timeout=2)
-    print(json.dumps({"benchmark": "loop_timing", "rate_hz": args.rate, "ticks": args.ticks,
-                      "other_core_loaded": args.load, "spin_ms": args.spin_ms, "scheduling": scheduling,
-                      "gripdrive_clock": ours, "plain_asyncio_sleep": plain,
-                      "goal": {"p99_ms": 1.0, "max_ms": 5.0, "start_within_ms": 1.0}}, indent=2))
+    print(json.dumps({"benchmark": "loop_timing", "rate_hz": args.rate, "busy_processes": args.load,
+                      "block": args.block, "scheduling": scheduling,
+                      **{name: summary(v) for name, v in late.items()},
+                      "goal": {"idle_p99_ms": 1.0, "loaded_p99_ms": "<= plain_asyncio_sleep p99",
+                               "start_within_ms": 1.0}}, indent=2))
 
 
 if __name__ == "__main__":

@@ -165,9 +165,11 @@ class LoopSettings(_Section):
 
 
 class CanSettings(_Section):
-    interface: str = "socketcan"
-    channel: str = "vcan0"
-    bitrate: Literal[500_000, 1_000_000] = 1_000_000
+    # Unset: python-can's own configuration (~/.canrc, CAN_INTERFACE, ...), then socketcan on vcan0.
+    interface: str | None = Field(None, description="python-can interface; unset: python-can's configuration")
+    channel: str | None = Field(None, description="CAN channel; unset: python-can's configuration, then vcan0")
+    bitrate: Literal[500_000, 1_000_000] | None = Field(None, description="bit rate; unset: python-can's "
+                                                        "configuration, then the interface's own")
     node_id: int = Field(1, ge=1, le=MAX_NODE)
     ack_timeout_s: PositiveFloat = Field(ACK_TIMEOUT_S, validation_alias=AliasChoices("ack_timeout_s",
                                                                                       "command_timeout_s"),

@@ -23,7 +23,7 @@ async def test_monitor_decodes_live_traffic_and_records_it(tmp_path, suffix, cap
     await emu.start()
     record = tmp_path / f"traffic{suffix}"
     args = argparse.Namespace(interface="virtual", channel=channel, bitrate=None, record=str(record),
-                              duration=0.6, count=None, quiet=False)
+                              duration=0.6, count=None, quiet=False, node=None)
     t = threading.Thread(target=cmd_monitor, args=(args,))
     t.start()
     while t.is_alive():
@@ -32,6 +32,7 @@ async def test_monitor_decodes_live_traffic_and_records_it(tmp_path, suffix, cap
     bus.shutdown()
     out = capsys.readouterr().out
     assert "heartbeat" in out and "status" in out
+    assert "state=PRE_OPERATIONAL" in out or "state=OPERATIONAL" in out, "enumerations by name, as cantools shows"
     frames = list(can.LogReader(str(record)))
     assert len(frames) >= 5 and {f.arbitration_id for f in frames} >= {0x701, 0x201}
 
@@ -82,3 +83,51 @@ def test_python_can_short_flags_on_run(tmp_path):
     assert out.returncode == 0, out.stderr
     settings = json.loads(log.read_text().splitlines()[0])["settings"]["can"]
     assert (settings["interface"], settings["channel"], settings["bitrate"]) == ("virtual", "shortflags", 500_000)
+
+
+def test_values_are_named_as_cantools_names_them_with_the_shipped_dbc():
+    cantools = pytest.importorskip("cantools")
+    from gripdrive.app.monitor import value_name
+    from gripdrive.protocol import GRIP_NONE
+    from gripdrive.protocol.dbc import SHIPPED
+    db = cantools.database.load_file(str(SHIPPED))
+    can_id, data = Encoder(1).encode(Kind.STATUS, position=2, grip=GRIP_NONE, state=2, motion=1)
+    ours = TrafficDecoder().describe(can.Message(arbitration_id=can_id, data=data, is_extended_id=False))
+    theirs = db.decode_message(can_id, data)
+    for field in ("grip", "state", "motion"):
+        assert f"{field}={theirs[field]}" in ours, (field, ours)
+    assert value_name(Kind.STATUS, "grip", 3) == 3 and db.get_message_by_frame_id(can_id).cycle_time == 50
+
+
+async def test_monitor_node_filter_shows_one_node_only(capsys):
+    bus = open_bus("virtual", "nodefilter")
+    emus = [FirmwareEmulator(open_bus("virtual", "nodefilter", node=n), n) for n in (1, 2)]
+    for e in emus:
+        await e.start()
+    args = argparse.Namespace(interface="virtual", channel="nodefilter", bitrate=None, record=None,
+                              duration=0.5, count=None, quiet=False, node=2)
+    t = threading.Thread(target=cmd_monitor, args=(args,))
+    t.start()
+    while t.is_alive():
+        await asyncio.sleep(0.02)
+    for e in emus:
+        await e.stop()
+        e.bus.shutdown()
+    bus.shutdown()
+    lines = [ln for ln in capsys.readouterr().out.splitlines() if " node " in ln]
+    assert lines and all(" node 2 " in ln for ln in lines)
+
+
+def test_python_can_configuration_is_used_when_no_flag_names_the_bus(tmp_path):
+    """No -i/-c: python-can's own configuration (here ~/.canrc, as its tools read it) picks the bus."""
+    (tmp_path / ".canrc").write_text("[default]\ninterface = virtual\nchannel = fromcanrc\n")
+    env = {**__import__("os").environ, "HOME": str(tmp_path)}
+    for k in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG"):
+        env.pop(k, None)
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "--emulate", "--arm",
+                          "kinematic", "--fast", "--episodes", "1", "--json"], capture_output=True, text=True,
+                         timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    bad = subprocess.run([sys.executable, "-m", "gripdrive", "monitor", "--duration", "0.1"], capture_output=True,
+                         text=True, timeout=60, env={**env, "CAN_INTERFACE": "nosuchbus"})
+    assert bad.returncode == 2 and "nosuchbus" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr

@@ -16,6 +16,7 @@ from typing import Any, NoReturn
 
 from ..config import ConfigError, load_settings
 from ..sensing.base import SensorError
+from .console import add_bus_arguments
 from .errors import EXIT_INTERRUPTED, EXIT_RUNTIME, EXIT_USAGE, RuntimeFailure, UsageError
 from .wiring import DEVICES, SENSORS
 
@@ -62,11 +63,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
                    help="sim: a simulated user (default); real: a person, with a real --sensor and the space bar")
     p.add_argument("--keyboard", action="store_true",
                    help="space bar in this terminal is an explicit press (on by default with a real sensor)")
-    p.add_argument("-i", "--interface", help="python-can interface for --device can (socketcan, slcan, pcan, "
-                                             "virtual; default: [can] interface, socketcan)")
-    p.add_argument("-c", "--channel", help="CAN channel for --device can (default: [can] channel, vcan0)")
-    p.add_argument("-b", "--bitrate", type=int, choices=[500_000, 1_000_000],
-                   help="CAN bit rate for --device can (default: [can] bitrate, 1000000)")
+    add_bus_arguments(p, " for --device can; after [can] in --config")
     p.add_argument("--node-id", type=int, help="CAN node id of the hand (1-15)")
     p.add_argument("--emulate", action="store_true",
                    help="with --device can: run the emulated hand in this process on the same bus (try the CAN "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import asyncio
 import json
 import os
@@ -14,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import Settings
+from ..protocol.schema import BITRATES
 from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
 
 
@@ -39,13 +41,43 @@ def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[
         loop.add_signal_handler(sig, handler, sig.name)
 
 
-def open_bus_for(flag_interface: str, channel: str, bitrate: int | None = None, node: int | None = None) -> Any:
+def add_bus_arguments(p: argparse.ArgumentParser, what: str = "") -> None:
+    """python-can's own flags (as its logger, player and viewer spell them). Unset ones come from the config
+    file's [can] section where the command has one, then python-can's configuration (~/.canrc, CAN_INTERFACE,
+    CAN_CHANNEL, CAN_BITRATE, ...), then socketcan on vcan0."""
+    p.add_argument("-i", "--interface", help=f"python-can interface{what}: socketcan, slcan, pcan, virtual, ... "
+                                             "(default: python-can's configuration, else socketcan)")
+    p.add_argument("-c", "--channel", help=f"CAN channel{what} (default: python-can's configuration, else vcan0)")
+    p.add_argument("-b", "--bitrate", type=int, choices=BITRATES,
+                   help=f"bit rate{what}, for interfaces that set it (default: python-can's configuration)")
+
+
+def resolve_bus(interface: str | None, channel: str | None, bitrate: int | None) -> tuple[str, str, int | None]:
+    """The bus a command will open (see ``devices.canbus.bus_config``), or one line and exit 2."""
+    import can
+
+    from ..devices.canbus import bus_config
+
+    try:
+        interface, channel, bitrate = bus_config(interface, channel, bitrate)
+    except can.exceptions.CanInterfaceNotImplementedError as e:
+        where = f"--interface {interface}" if interface is not None else "python-can's configuration"
+        raise UsageError(f"{where}: {e}") from None
+    if bitrate not in (None, *BITRATES):
+        raise UsageError(f"bit rate {bitrate} (from python-can's configuration): the hand speaks "
+                         f"{' or '.join(map(str, BITRATES))} (give --bitrate)")
+    return interface, channel, bitrate
+
+
+def open_bus_for(flag_interface: str | None, channel: str | None, bitrate: int | None = None,
+                 node: int | None = None) -> Any:
     """A python-can bus for a command, or one line: an interface python-can does not know (exit 2), one this
     machine cannot open — no SocketCAN, no such channel or port (exit 1)."""
     import can
 
     from ..devices.canbus import open_bus
 
+    flag_interface, channel, bitrate = resolve_bus(flag_interface, channel, bitrate)
     try:
         return open_bus(flag_interface, channel, bitrate, node=node)
     except can.exceptions.CanInterfaceNotImplementedError as e:

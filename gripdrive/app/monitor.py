@@ -12,9 +12,26 @@ from collections import Counter
 
 import can
 
-from ..protocol import Decoder, Kind, ProtocolError, split_id
-from .console import open_bus_for
+from ..protocol import GRIP_NONE, Decoder, Kind, ProtocolError, split_id
+from ..protocol.schema import LAYOUT, MAX_NODE
+from .console import add_bus_arguments, open_bus_for
 from .errors import UsageError
+
+
+def value_name(kind: Kind, field: str, value: int) -> str | int:
+    """A field's value as cantools shows it with the shipped DBC: an enumeration's name, NO_GRIP for 255."""
+    spec = FIELDS[kind].get(field)
+    if spec is not None and spec.choices is not None:
+        try:
+            return spec.choices(value).name
+        except ValueError:
+            return value
+    if spec is not None and spec.limit == "grip" and value == GRIP_NONE:
+        return "NO_GRIP"
+    return value
+
+
+FIELDS = {kind: {f.name: f for f in fields} for kind, fields in LAYOUT.items()}
 
 
 class TrafficDecoder:
@@ -39,16 +56,24 @@ class TrafficDecoder:
             self.rejects[e.reason] += 1
             return f"0x{msg.arbitration_id:03X} node {node} {kind.value:<14} REJECTED ({e.reason}): {e}"
         assert frame is not None
-        fields = " ".join(f"{k}={v}" for k, v in frame.values.items())
+        fields = " ".join(f"{k}={value_name(kind, k, v)}" for k, v in frame.values.items())
         return f"0x{msg.arbitration_id:03X} node {node} {kind.value:<14} ctr={frame.counter:<2} {fields}"
+
+
+def for_node(msg: can.Message, node: int | None) -> bool:
+    """A frame of ``node`` (or any frame without a node filter); error frames always pass: they are the
+    bus's, not a node's. SocketCAN filters in the kernel already; other interfaces filter here."""
+    if node is None or msg.is_error_frame:
+        return True
+    where = None if msg.is_extended_id else split_id(msg.arbitration_id)
+    return where is not None and where[1] == node
 
 
 def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
     p = sub.add_parser("monitor", help="decode live gripdrive CAN traffic (and record it)",
                        description="Print every frame decoded; optionally record to .blf/.asc/.log.")
-    p.add_argument("-i", "--interface", default="socketcan", help="python-can interface (default socketcan)")
-    p.add_argument("-c", "--channel", default="vcan0", help="CAN channel (default vcan0)")
-    p.add_argument("-b", "--bitrate", type=int, default=None, help="bit rate, for interfaces that set it")
+    add_bus_arguments(p)
+    p.add_argument("--node", type=int, help=f"only this node's frames (1-{MAX_NODE}; default: every node)")
     p.add_argument("--record", help="also record to this file (.blf, .asc, .log, .csv)")
     p.add_argument("--duration", type=float, help="stop after this many seconds")
     p.add_argument("--count", type=int, help="stop after this many frames")
@@ -57,6 +82,8 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def cmd_monitor(args: argparse.Namespace) -> int:
+    if args.node is not None and not 1 <= args.node <= MAX_NODE:
+        raise UsageError(f"--node {args.node}: must be 1-{MAX_NODE}")
     logger = None
     if args.record:
         try:
@@ -64,7 +91,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
         except (ValueError, OSError) as e:
             raise UsageError(f"--record {args.record}: {e}") from None
     try:
-        bus = open_bus_for(args.interface, args.channel, args.bitrate)
+        bus = open_bus_for(args.interface, args.channel, args.bitrate, node=args.node)
     except Exception:
         if logger is not None:
             logger.stop()
@@ -75,7 +102,7 @@ def cmd_monitor(args: argparse.Namespace) -> int:
     try:
         while (end is None or time.monotonic() < end) and (args.count is None or n < args.count):
             msg = bus.recv(timeout=0.2)
-            if msg is None:
+            if msg is None or not for_node(msg, args.node):
                 continue
             n += 1
             if logger is not None:

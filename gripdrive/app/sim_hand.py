@@ -9,7 +9,7 @@ import asyncio
 from sim_devices.can_hand import FirmwareEmulator
 
 from ..config import load_settings
-from .console import open_bus_for
+from .console import add_bus_arguments, open_bus_for, resolve_bus
 from .errors import UsageError
 
 
@@ -21,25 +21,23 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-i", "--interface", default="socketcan", help="python-can interface (default socketcan)")
-    p.add_argument("-c", "--channel", default="vcan0", help="CAN channel (default vcan0)")
-    p.add_argument("-b", "--bitrate", type=int, default=1_000_000, choices=[500_000, 1_000_000],
-                   help="bit rate (default 1000000)")
+    add_bus_arguments(p)
     p.add_argument("--node-id", type=int, default=1, help="node id 1-15 (default 1)")
     p.add_argument("--arm", choices=["kinematic", "pybullet"], default="kinematic",
                    help="hand model: kinematic (light, default) or the PyBullet arm")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=0, help="seed of the simulated hand (default 0)")
     p.add_argument("--config", help="settings file (TOML): the [task] section sets grips and positions")
-    p.add_argument("-v", "--verbose", action="count", default=0)
+    p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug)")
 
 
 def cmd_sim_hand(args: argparse.Namespace) -> int:
     settings = load_settings(args.config)
     if not 1 <= args.node_id <= 15:
         raise UsageError(f"--node-id {args.node_id}: must be 1-15")
-    bus = open_bus_for(args.interface, args.channel, args.bitrate, node=args.node_id)
+    interface, channel, bitrate = resolve_bus(args.interface, args.channel, args.bitrate)
+    bus = open_bus_for(interface, channel, bitrate, node=args.node_id)
     emulator = FirmwareEmulator(bus, args.node_id, settings.task.spec(), arm=args.arm, seed=args.seed)
-    print(f"sim-hand: node {args.node_id} on {args.interface}:{args.channel} ({args.arm} arm); Ctrl-C stops",
+    print(f"sim-hand: node {args.node_id} on {interface}:{channel} ({args.arm} arm); Ctrl-C stops",
           flush=True)
 
     async def main() -> None:

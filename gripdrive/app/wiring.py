@@ -18,6 +18,7 @@ from ..control import EpisodeSource, FixedObjects, LoopObserver
 from ..devices.base import Device
 from ..sensing.base import CombinedFeedback, ExplicitFeedback, GestureSensor, SensorError, wrap_deg
 from ..task import Task
+from .console import resolve_bus
 from .errors import RuntimeFailure, UsageError
 
 SENSOR_CONNECT_S = 3.0  # a real gesture sensor must answer this soon at start-up
@@ -126,6 +127,7 @@ async def _can_device(settings: Settings, args: argparse.Namespace, task: Task, 
                       ) -> tuple[Device, Callable[[int], None]]:
     from ..devices.can import CanHand
 
+    settings = _with_bus_resolved(settings)
     if args.emulate:
         await _start_emulator(settings, args, task.spec, stack)
     hand = CanHand.from_settings(settings.can, task.spec)
@@ -136,6 +138,15 @@ async def _can_device(settings: Settings, args: argparse.Namespace, task: Task, 
 
         return hand, EmulatorPort.of(hand).place_object
     return hand, _person_places  # a real hand: the person puts the object in front of it
+
+
+def _with_bus_resolved(settings: Settings) -> Settings:
+    """``[can]`` with interface, channel and bit rate filled in as python-can's tools would (flags and config
+    first, then python-can's own configuration), checked before anything is opened."""
+    c = settings.can
+    interface, channel, bitrate = resolve_bus(c.interface, c.channel, c.bitrate)
+    resolved = c.model_copy(update={"interface": interface, "channel": channel, "bitrate": bitrate})
+    return settings.model_copy(update={"can": resolved})
 
 
 DeviceBuilder = Callable[[Settings, argparse.Namespace, Task, AsyncExitStack],

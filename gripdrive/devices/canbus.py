@@ -25,12 +25,40 @@ def node_filters(node: int | None) -> list[dict[str, Any]] | None:
     return [{"can_id": base + node, "can_mask": 0x7FF, "extended": False} for base in ID_BASE.values()]
 
 
-def open_bus(interface: str, channel: str, bitrate: int | None = None, node: int | None = None,
+# Where neither a flag, gripdrive's config nor python-can's own configuration names a bus.
+FALLBACK_INTERFACE, FALLBACK_CHANNEL = "socketcan", "vcan0"
+
+
+def bus_config(interface: str | None = None, channel: str | None = None,
+               bitrate: int | None = None) -> tuple[str, str, int | None]:
+    """Interface, channel and bit rate: the values given win; what is missing comes from python-can's own
+    configuration, as every python-can tool reads it (``can.util.load_config``: ``can.rc``, the
+    ``CAN_INTERFACE``/``CAN_CHANNEL``/``CAN_BITRATE`` variables, ``/etc/can.conf``, ``~/.can``,
+    ``~/.canrc``), then socketcan, and vcan0 for a channel still missing. Raises python-can's
+    CanInterfaceNotImplementedError for an interface it does not know, wherever that name came from."""
+    given = {k: v for k, v in (("interface", interface), ("channel", channel), ("bitrate", bitrate))
+             if v is not None}
+    try:
+        found = dict(can.util.load_config(config=given))
+    except can.exceptions.CanInterfaceNotImplementedError as e:
+        if interface is not None or '"None"' not in str(e):
+            raise  # an interface named somewhere that python-can does not know
+        # No interface configured anywhere: the fallback pair, with whatever else was configured.
+        found = dict(can.util.load_config(config={**given, "interface": FALLBACK_INTERFACE}))
+    if found.get("channel") is None:
+        found["channel"] = FALLBACK_CHANNEL
+    rate = found.get("bitrate")
+    return str(found["interface"]), str(found["channel"]), None if rate is None else int(rate)
+
+
+def open_bus(interface: str | None, channel: str | None, bitrate: int | None = None, node: int | None = None,
              error_frames: bool = True, **extra: Any) -> can.BusABC:
-    """A bus on ``interface``/``channel``; error frames enabled on SocketCAN so bus-off is seen.
+    """A bus on ``interface``/``channel`` (missing ones from python-can's configuration, see
+    :func:`bus_config`); error frames enabled on SocketCAN so bus-off is seen.
 
     ``bitrate`` is passed to interfaces that set it (pcan, slcan, ...); SocketCAN's is set with ``ip link``.
     """
+    interface, channel, bitrate = bus_config(interface, channel, bitrate)
     if node is not None and not 1 <= node <= MAX_NODE:
         raise ValueError(f"node id {node} outside 1..{MAX_NODE}")
     # Kernel filters only: elsewhere python-can filters in Python (no saving) and would drop error frames.

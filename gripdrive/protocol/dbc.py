@@ -10,9 +10,25 @@ import argparse
 import sys
 from pathlib import Path
 
-from .schema import COUNTER_BITS, CRC_BYTE, DLC, FROM_HOST, LAYOUT, PROTOCOL_VERSION, Kind, frame_id
+from .schema import (
+    COUNTER_BITS,
+    CRC_BYTE,
+    DLC,
+    FROM_HOST,
+    GRIP_NONE,
+    HEARTBEAT_PERIOD_S,
+    LAYOUT,
+    PROTOCOL_VERSION,
+    STATUS_PERIOD_S,
+    Kind,
+    frame_id,
+)
 
 SHIPPED = Path(__file__).with_name("gripdrive.dbc")
+# Frames sent on a fixed period (firmware_protocol.md §3), as DBC tools expect them: GenMsgCycleTime in ms.
+CYCLE_MS: dict[Kind, int] = {Kind.HEARTBEAT: round(HEARTBEAT_PERIOD_S * 1000),
+                             Kind.HOST_HEARTBEAT: round(HEARTBEAT_PERIOD_S * 1000),
+                             Kind.STATUS: round(STATUS_PERIOD_S * 1000)}
 
 
 def _signal(name: str, start: int, length: int, signed: bool, lo: int, hi: int, unit: str, rx: str) -> str:
@@ -24,6 +40,7 @@ def dbc_text(node: int = 1) -> str:
     lines = [f'VERSION "gripdrive protocol {version}"', "", "NS_ :", "", "BS_:", "", "BU_: HOST HAND", ""]
     values: list[str] = []
     comments: list[str] = []
+    cycles: list[str] = []
     for kind in Kind:
         can_id = frame_id(kind, node)
         tx, rx = ("HOST", "HAND") if kind in FROM_HOST else ("HAND", "HOST")
@@ -35,10 +52,15 @@ def dbc_text(node: int = 1) -> str:
             if f.choices is not None:
                 pairs = " ".join(f'{int(c)} "{c.name}"' for c in f.choices)
                 values.append(f"VAL_ {can_id} {f.name} {pairs} ;")
+            elif f.limit == "grip":  # 0..n-1 are grip indices, shown as numbers; one value has a name
+                values.append(f'VAL_ {can_id} {f.name} {GRIP_NONE} "NO_GRIP" ;')
         lines.append(_signal("crc", CRC_BYTE * 8, 8, False, 0, 255, "", rx))
         lines.append("")
         comments.append(f'CM_ BO_ {can_id} "{kind.value} frame, node {node}; CRC-8/SAE-J1850 over id + bytes 0-6";')
-    return "\n".join(lines + comments + [""] + values) + "\n"
+        if kind in CYCLE_MS:
+            cycles.append(f'BA_ "GenMsgCycleTime" BO_ {can_id} {CYCLE_MS[kind]};')
+    attributes = ['BA_DEF_ BO_ "GenMsgCycleTime" INT 0 65535;', 'BA_DEF_DEF_ "GenMsgCycleTime" 0;', *cycles]
+    return "\n".join(lines + comments + [""] + attributes + [""] + values) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:
