@@ -131,3 +131,33 @@ def test_python_can_configuration_is_used_when_no_flag_names_the_bus(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "gripdrive", "monitor", "--duration", "0.1"], capture_output=True,
                          text=True, timeout=60, env={**env, "CAN_INTERFACE": "nosuchbus"})
     assert bad.returncode == 2 and "nosuchbus" in bad.stderr and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+@pytest.mark.parametrize("suffix", [".blf", ".log"])
+def test_run_records_its_can_traffic_both_ways_for_python_can_and_cantools(tmp_path, suffix):
+    cantools = pytest.importorskip("cantools")
+    from gripdrive.protocol.dbc import SHIPPED
+    record = tmp_path / f"run{suffix}"
+    record.write_bytes(b"an older recording")
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "-i", "virtual", "-c",
+                          f"record{suffix[1:]}", "--emulate", "--arm", "kinematic", "--fast", "--episodes", "2",
+                          "--record", str(record), "--json"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    db = cantools.database.load_file(str(SHIPPED))
+    names = [db.get_message_by_frame_id(m.arbitration_id).name for m in can.LogReader(str(record))]
+    for m in can.LogReader(str(record)):
+        db.decode_message(m.arbitration_id, m.data)  # every recorded frame decodes
+    assert names.count("GD_COMMAND") == names.count("GD_ACK") > 0, "the host's commands and the hand's ACKs"
+    assert "GD_HOST_HEARTBEAT" in names and "GD_HEARTBEAT" in names
+    assert not list(tmp_path.glob(".*partial*"))
+
+
+def test_a_run_that_never_reached_the_bus_leaves_an_old_recording_alone(tmp_path):
+    record = tmp_path / "old.asc"
+    record.write_text("kept")
+    out = subprocess.run([sys.executable, "-m", "gripdrive", "run", "--device", "can", "-i", "virtual", "-c",
+                          "nobodyhome", "--test-port", "--fast", "--record", str(record)],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 1 and "Traceback" not in out.stderr, out.stderr  # no hand answers on that bus
+    assert record.read_text() == "kept"
+    assert not list(tmp_path.glob(".*partial*"))

@@ -51,6 +51,8 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--save", type=Path, help="save the learner here after every episode and at exit")
     p.add_argument("--log", type=Path, help="write the episode log here (JSON Lines)")
     p.add_argument("--log-ticks", action="store_true", help="also log every tick")
+    p.add_argument("--record", type=Path, help="with --device can: record the CAN traffic, both directions, in "
+                                               "python-can's format for the suffix (.blf, .asc, .log, .csv, .trc)")
     p.add_argument("--seed", type=int, default=0, help="seed for every random source (default 0)")
     p.add_argument("--json", action="store_true", help="print only a machine-readable summary")
     p.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet",
@@ -114,12 +116,27 @@ def cmd_run(args: argparse.Namespace) -> int:
                          "process) or --test-port (gripdrive sim-hand on the bus); a real hand: --user real")
     if args.load is not None and not args.load.exists():
         raise UsageError(f"--load {args.load}: no such file")
-    for flag in ("save", "log"):
+    if args.record is not None and args.device != "can":
+        raise UsageError(f"--record {args.record}: --device {args.device} has no CAN traffic (--device can)")
+    if args.record is not None and not can_log_format_known(args.record):
+        raise UsageError(f"--record {args.record}: python-can has no writer for {args.record.suffix or 'no suffix'}"
+                         " (.blf, .asc, .log, .csv, .trc, ...)")
+    for flag in ("save", "log", "record"):
         check_output_path(f"--{flag}", getattr(args, flag))
     from .runner import Run
 
     run = Run(settings, args)
     return run.execute()
+
+
+def can_log_format_known(path: Path) -> bool:
+    """python-can's logger has a writer for this suffix (its own table, compressed .gz variants too)."""
+    from can.io import logger
+
+    suffixes = [s.lower() for s in path.suffixes]
+    suffix = suffixes[-2] if suffixes and suffixes[-1] == ".gz" and len(suffixes) > 1 else (suffixes or [""])[-1]
+    writers = getattr(logger, "MESSAGE_WRITERS", None)
+    return writers is None or suffix in writers  # an older python-can: its Logger says at start-up
 
 
 def check_output_path(flag: str, path: Path | None) -> None:

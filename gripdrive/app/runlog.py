@@ -37,8 +37,7 @@ class RunLog:
         self._tmp: Path | None = None
         self._f: IO[str] | None = None
         if self.path is not None:
-            _remove_stale_partials(self.path)
-            self._tmp = self.path.parent / f".{self.path.name}.{os.getpid()}.partial"
+            self._tmp = partial_path(self.path)
             self._f = open(self._tmp, "w", encoding="utf-8")  # noqa: SIM115
 
     def write(self, record: dict[str, Any]) -> None:
@@ -62,9 +61,18 @@ class RunLog:
             self._tmp.unlink(missing_ok=True)
 
 
+def partial_path(path: Path) -> Path:
+    """Where this process writes ``path`` until it is complete: ``.NAME.PID.partial`` beside it, keeping the
+    suffix last for writers that choose their format by it (``.NAME.PID.partial.blf``). Partial files of
+    processes that are gone are removed first."""
+    _remove_stale_partials(path)
+    tail = f".partial{path.suffix}" if path.suffix and path.suffix != ".jsonl" else ".partial"
+    return path.parent / f".{path.name}.{os.getpid()}{tail}"
+
+
 def _remove_stale_partials(path: Path) -> None:
-    for stale in path.parent.glob(f".{path.name}.*.partial"):
-        pid = stale.name[len(path.name) + 2:-len(".partial")]
+    for stale in path.parent.glob(f".{path.name}.*.partial*"):
+        pid = stale.name[len(path.name) + 2:].split(".", 1)[0]
         if pid.isdigit() and not _alive(int(pid)):
             stale.unlink(missing_ok=True)
 

@@ -131,6 +131,12 @@ async def _can_device(settings: Settings, args: argparse.Namespace, task: Task, 
     if args.emulate:
         await _start_emulator(settings, args, task.spec, stack)
     hand = CanHand.from_settings(settings.can, task.spec)
+    if getattr(args, "record", None):
+        from .canrecord import CanRecording
+
+        recording = CanRecording(args.record)
+        stack.callback(recording.close)  # after the hand closed (the stack unwinds last in, first out)
+        hand.recorders.append(recording)
     await hand.connect()
     stack.push_async_callback(hand.close)
     if args.emulate or args.test_port:

@@ -20,6 +20,7 @@ import contextlib
 import logging
 import time
 from collections import Counter
+from collections.abc import Callable
 from typing import Any
 
 import can
@@ -96,6 +97,8 @@ class CanHand(Device):
         self.encoder = Encoder(node)
         self.decoder = Decoder(node, "host", Limits(spec.n_grips, spec.positions))
         self.button = PressQueue("can-button")
+        # Called with every frame sent and received (e.g. a can.Logger): add before connect() to record it all.
+        self.recorders: list[Callable[[can.Message], None]] = []
         self.stats: Counter[str] = Counter()
         self._notifier: can.Notifier | None = None
         self._supervisor: asyncio.Task[None] | None = None
@@ -139,7 +142,7 @@ class CanHand(Device):
                 self.bus = open_bus(self.interface, self.channel, self.bitrate, node=self.node)
             except (can.CanError, OSError, ValueError) as e:
                 raise DeviceLost(f"cannot open {self.interface}:{self.channel}: {e}") from None
-        self._notifier = can.Notifier(self.bus, [self._on_message], timeout=0.05, loop=loop)
+        self._notifier = can.Notifier(self.bus, [self._on_message, *self.recorders], timeout=0.05, loop=loop)
         self._supervisor = loop.create_task(self._supervise())
         try:
             await asyncio.wait_for(self._link_ok.wait(), self.connect_timeout_s / 2)
@@ -283,11 +286,14 @@ class CanHand(Device):
     def _send(self, kind: Kind, **values: int) -> None:
         assert self.bus is not None
         can_id, data = self.encoder.encode(kind, **values)
+        msg = can.Message(timestamp=time.time(), arbitration_id=can_id, data=data, is_extended_id=False,
+                          channel=self.channel, is_rx=False)
         try:
-            self.bus.send(can.Message(arbitration_id=can_id, data=data, is_extended_id=False),
-                          timeout=SEND_TIMEOUT_S)
+            self.bus.send(msg, timeout=SEND_TIMEOUT_S)
             self.stats[f"tx_{kind.value}"] += 1
             self._tx_failures = 0
+            for record in self.recorders:
+                record(msg)
         except can.CanError as e:
             # One failure is not a bus-off: pyserial (slcan) raises a write timeout after a write that
             # completed late, and a lost COMMAND is retried, a lost HOST_HEARTBEAT covered by the next. Only
