@@ -42,7 +42,11 @@ class EpisodeTracker:
         self.state = replace(self.state, steps=self.state.steps + 1)
 
     def observe(self, device: DeviceState, presses: int) -> Observed:
-        """Fold the device's new state and this tick's presses into the episode."""
+        """Fold the device's new state and this tick's presses into the episode.
+
+        Several presses within one tick count as one: a bouncing button, a key's auto-repeat or the space bar
+        and the hand's button pressed together are one verdict on one action, not several."""
+        presses = min(presses, 1)
         before = self.state
         phase = before.phase
         if device.grasp is GraspState.HELD:

@@ -20,13 +20,14 @@ from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
 
 
 def install_signal_handlers(loop: asyncio.AbstractEventLoop, on_first: Callable[[], None],
-                            main_task: asyncio.Task[Any]) -> None:
+                            main_task: asyncio.Task[Any], before_message: Callable[[], None] = lambda: None) -> None:
     """First SIGINT/SIGTERM/SIGHUP: a clean stop. Second: cancel the run (its finally blocks still stop the
-    device). Third: exit at once."""
+    device). Third: exit at once. ``before_message`` clears whatever the terminal shows (a progress line)."""
     count = [0]
 
     def handler(signame: str) -> None:
         count[0] += 1
+        before_message()
         if count[0] == 1:
             print(f"\n{signame}: stopping after this tick (again to force)", file=sys.stderr)
             on_first()

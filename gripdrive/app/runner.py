@@ -7,6 +7,7 @@ import argparse
 import asyncio
 import logging
 import sys
+from collections.abc import Callable
 from contextlib import AsyncExitStack
 from typing import Any
 
@@ -21,42 +22,10 @@ from ..task import Task
 from .console import dumps, install_signal_handlers, now_iso, settings_dict
 from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
 from .metrics import episode_row, summarize
+from .progress import Progress
 from .runlog import SCHEMA_VERSION, RunLog
 
 log = logging.getLogger(__name__)
-
-class Progress:
-    """A line per episode on stdout and, on a terminal, a progress bar on stderr."""
-
-    def __init__(self, total: int, task: Task, quiet: bool) -> None:
-        self.total, self.task, self.quiet = total, task, quiet
-        self.bar = sys.stderr.isatty() and not quiet
-        self.presses = 0
-
-    def episode(self, r: EpisodeRecord) -> None:
-        self.presses += r.presses
-        if self.quiet:
-            return
-        spec = self.task.spec
-        grip = "-" if r.final_grip is None else str(r.final_grip + 1)
-        wanted = "" if r.preferred_grip is None else f" (wanted {r.preferred_grip + 1})"
-        size = spec.object_sizes_mm[r.object_class]
-        if self.bar:
-            sys.stderr.write("\r\x1b[K")
-        print(f"episode {r.episode + 1:3d}/{self.total}  object {r.object_class + 1} ({size:.0f} mm)  "
-              f"grip {grip}{wanted}  steps {r.steps:3d}  presses {r.presses}  {r.outcome}", flush=True)
-        if self.bar:
-            done = r.episode + 1
-            filled = int(30 * done / self.total)
-            sys.stderr.write(f"[{'#' * filled}{'.' * (30 - filled)}] {done}/{self.total} episodes, "
-                             f"{self.presses} presses")
-            sys.stderr.flush()
-
-    def close(self) -> None:
-        if self.bar:
-            sys.stderr.write("\r\x1b[K")
-            sys.stderr.flush()
-
 
 def summary_table(summary: dict[str, Any]) -> str:
     lines = ["", "episodes   presses/ep   steps/ep   wanted grip",
@@ -106,6 +75,21 @@ class Run:
 
         return await wiring.build(self.settings, self.args, self.task, clock, stack)
 
+    def _on_tick(self, runlog: RunLog, progress: Progress) -> Callable[[dict[str, Any]], None] | None:
+        """Each tick's record to the run log (with --log-ticks) and to the live line (a terminal, real time)."""
+        sinks = [f for f, on in ((runlog.write, self.settings.loop.log_ticks), (progress.tick, progress.live))
+                 if on]
+        if not sinks:
+            return None
+        if len(sinks) == 1:
+            return sinks[0]
+
+        def both(record: dict[str, Any]) -> None:
+            for sink in sinks:
+                sink(record)
+
+        return both
+
     # ----- running --------------------------------------------------------------------------------------
     def execute(self) -> int:
         try:
@@ -122,7 +106,7 @@ class Run:
         if args.save is not None:
             remove_stale_temps(args.save)  # left by a run killed while saving
         runlog = RunLog(args.log)
-        progress = Progress(args.episodes, self.task, quiet=args.json)
+        progress = Progress(args.episodes, self.task, quiet=args.json, live=not args.fast)
         run_id = f"{settings.learner.features}-seed{args.seed}"
         runlog.write({"type": "run", "schema": SCHEMA_VERSION, "run_id": run_id, "started": now_iso(),
                       "agent": settings.learner.features, "seed": args.seed, "device": args.device,
@@ -143,10 +127,11 @@ class Run:
             loop = ControlLoop(device, agent, self.task, sensor, feedback,
                                make_classifier(settings.classifier), clock, source,
                                rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
-                               on_tick=runlog.write if settings.loop.log_ticks else None, observers=observers)
+                               on_tick=self._on_tick(runlog, progress), observers=observers)
             main_task = asyncio.current_task()
             assert main_task is not None
-            install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task)
+            install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task,
+                                    before_message=progress.clear)
             mode = "on a virtual clock" if args.fast else f"in real time at {settings.loop.rate_hz:g} Hz"
             print(f"gripdrive run: {settings.learner.features} agent, {args.device} device, {args.sensor} sensor, "
                   f"{mode}; Ctrl-C stops", file=sys.stderr, flush=True)

@@ -45,16 +45,18 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
 
 
 class LiveProgress:
+    """A bar redrawn in place on a terminal; into a log or a pipe, only the last line (no carriage returns)."""
+
     def __init__(self, quiet: bool) -> None:
         self.quiet = quiet
+        self.terminal = sys.stderr.isatty()
         self.t0 = time.perf_counter()
 
     def __call__(self, done: int, total: int, block: Block) -> None:
-        if self.quiet:
+        if self.quiet or not (self.terminal or done == total):
             return
-        end = "\n" if done == total else ""
-        sys.stderr.write(f"\r[{'#' * int(30 * done / total):<30}] {done}/{total} blocks "
-                         f"({time.perf_counter() - self.t0:.1f} s){end}")
+        line = f"[{'#' * int(30 * done / total):<30}] {done}/{total} blocks ({time.perf_counter() - self.t0:.1f} s)"
+        sys.stderr.write(("\r" if self.terminal else "") + line + ("\n" if done == total else ""))
         sys.stderr.flush()
 
 
