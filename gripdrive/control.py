@@ -21,6 +21,7 @@ import math
 import random
 import time
 from array import array
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,6 +35,8 @@ from .sensing.base import ExplicitFeedback, GestureClassifier, GestureSensor
 from .task import Task
 
 log = logging.getLogger(__name__)
+
+RECENT_RECORDS = 1000  # episode records a loop keeps (ControlLoop.records)
 
 
 class EpisodeSource(Protocol):
@@ -139,7 +142,8 @@ class ControlLoop:
                  episodes: EpisodeSource, rate_hz: float = 10.0, checkpoint: Path | None = None,
                  on_episode: Callable[[EpisodeRecord], None] | None = None,
                  on_tick: Callable[[dict[str, Any]], None] | None = None,
-                 observers: Sequence[LoopObserver] = (), recover_s: float = 10.0) -> None:
+                 observers: Sequence[LoopObserver] = (), recover_s: float = 10.0,
+                 keep_records: int | None = RECENT_RECORDS) -> None:
         self.device, self.agent, self.task = device, agent, task
         self.sensor, self.feedback, self.classifier = sensor, feedback, classifier
         self.clock, self.source = clock, episodes
@@ -150,11 +154,16 @@ class ControlLoop:
         self.recover_s = recover_s
         self.tracker = EpisodeTracker(task)
         self.stats = TickStats()
-        self.records: list[EpisodeRecord] = []
+        # The newest episode records (all of them with keep_records=None): a day-long run must not grow per
+        # episode; whoever needs every record takes it from on_episode as it comes.
+        self.records: deque[EpisodeRecord] = deque(maxlen=keep_records)
+        self.episodes_done = 0
         self.tick_index = 0
         self._stop = asyncio.Event()
         self._episode = 0
         self._in_episode = False
+        self._agent_in_episode = False  # the learner has an episode open (not while learning is paused)
+        self.learning = True
         self._recovering_since: float | None = None
         self._preferred: int | None = None
         self.commands_sent = 0
@@ -170,8 +179,8 @@ class ControlLoop:
         return self._stop.is_set()
 
     async def run(self, n_episodes: int) -> list[EpisodeRecord]:
-        """Run until ``n_episodes`` episodes ended or a stop was requested. Raises on a tick error (after
-        stopping the device) and on an unrecoverable device."""
+        """Run until ``n_episodes`` episodes ended or a stop was requested; returns the newest records (see
+        ``keep_records``). Raises on a tick error (after stopping the device) and on an unrecoverable device."""
         clean = False
         try:
             if self.device.lifecycle is Lifecycle.UNCONFIGURED:
@@ -180,7 +189,7 @@ class ControlLoop:
                 await self.device.activate()
             t0 = self.clock.now()
             k = 0
-            while len(self.records) < n_episodes and not self._stop.is_set():
+            while self.episodes_done < n_episodes and not self._stop.is_set():
                 deadline = t0 + k * self.period
                 await self.clock.sleep_until(deadline)
                 woke = self.clock.now()
@@ -199,7 +208,7 @@ class ControlLoop:
             clean = True
         finally:
             await self._shutdown(save_agent=clean or self._stop.is_set())
-        return self.records
+        return list(self.records)
 
     async def _shutdown(self, save_agent: bool) -> None:
         try:
@@ -245,21 +254,22 @@ class ControlLoop:
         if starting:
             # Presses before the episode began are about the last one's home run: not this episode's.
             mask = self.task.mask(self.tracker.state)
-            action = self.agent.start(self.tracker.features(int(hand)), mask)
+            action = self._decide(None, self.tracker.features(int(hand)), mask)
             self._in_episode = True
             command = action_command(self.task, action)
         else:
             seen = self.tracker.observe(state, len(presses))
             reward = seen.reward
             if seen.terminal or seen.truncated:
-                if seen.terminal:
+                if self._agent_in_episode and seen.terminal:
                     self.agent.end(seen.reward)
-                else:
+                elif self._agent_in_episode:
                     self.agent.truncate(seen.reward, self.tracker.features(int(hand)), seen.mask)
+                self._agent_in_episode = False
                 self._finish_episode("grasped" if seen.terminal else "truncated")
                 command = Command(CommandKind.HOME)
             else:
-                action = self.agent.step(seen.reward, self.tracker.features(int(hand)), seen.mask)
+                action = self._decide(seen.reward, self.tracker.features(int(hand)), seen.mask)
                 command = action_command(self.task, action)
         if self.agent.nonfinite_q > self._nonfinite_reported:
             self._nonfinite_reported = self.agent.nonfinite_q
@@ -278,11 +288,32 @@ class ControlLoop:
                           "action": None if action is None else self.task.spec.action_name(action),
                           "command": command.kind.name})
 
+    def _decide(self, reward: float | None, obs: dict[str, float], mask: list[bool]) -> int:
+        """The learner's next action: learning (start, then step with the last reward), or — paused — its
+        greedy choice without any update. Resuming mid-episode starts a fresh learning episode from here."""
+        if not self.learning:
+            if self._agent_in_episode:
+                self.agent.abandon()  # what happens while paused is not learned from
+                self._agent_in_episode = False
+            return self.agent.greedy_action(obs, mask)
+        if reward is None or not self._agent_in_episode:
+            self._agent_in_episode = True
+            return self.agent.start(obs, mask)
+        return self.agent.step(reward, obs, mask)
+
+    def pause_learning(self) -> None:
+        """The hand keeps working with what was learned (greedy), and learns nothing until resumed."""
+        self.learning = False
+
+    def resume_learning(self) -> None:
+        self.learning = True
+
     def _finish_episode(self, outcome: str) -> None:
         s = self.tracker.state
         record = EpisodeRecord(self._episode, s.object_class, self._preferred, s.grip, s.steps, s.presses,
                                self.tracker.total_reward, outcome, self.tracker.approaches)
         self.records.append(record)
+        self.episodes_done += 1
         self._episode += 1
         self._in_episode = False
         if self.checkpoint is not None and outcome != "aborted":
@@ -297,7 +328,9 @@ class ControlLoop:
         except DeviceError as e:
             log.warning("stop failed: %s", e)
         if self._in_episode:
-            self.agent.abandon()
+            if self._agent_in_episode:
+                self.agent.abandon()
+            self._agent_in_episode = False
             self._finish_episode("aborted")
         # The hand recovers in real time, whatever the loop's clock (virtual under --fast): the window is
         # measured on the monotonic clock, or a fast run would give up in a fraction of a second.

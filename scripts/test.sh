@@ -6,8 +6,24 @@
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
-PY=${PYTHON:-python3.11}
-command -v "$PY" >/dev/null || PY=python3
+# Python 3.11 first (pybullet ships wheels for it), then 3.12 and 3.13 (pip builds pybullet from its sdist:
+# a C++ compiler and ~5 min on two cores); $PYTHON overrides. A name that exists but does not run (a pyenv
+# shim for a version not selected) is skipped.
+usable() { "$1" -c 'import sys; sys.exit(not ((3, 11) <= sys.version_info[:2] <= (3, 13)))' >/dev/null 2>&1; }
+PY=${PYTHON:-}
+if [ -z "$PY" ]; then
+    for candidate in python3.11 python3.12 python3.13 python3; do
+        if usable "$candidate"; then PY=$candidate; break; fi
+    done
+fi
+if [ -z "$PY" ] || ! usable "$PY"; then
+    echo "scripts/test.sh: needs Python 3.11, 3.12 or 3.13 (set PYTHON=...)" >&2
+    exit 1
+fi
+if ! "$PY" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' && ! command -v c++ >/dev/null; then
+    echo "scripts/test.sh: $PY needs a C++ compiler to build pybullet (apt-get install g++)" >&2
+    exit 1
+fi
 if [ ! -x .venv/bin/python ]; then
     "$PY" -m venv .venv
 fi

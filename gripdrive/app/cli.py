@@ -18,6 +18,7 @@ from ..config import ConfigError, load_settings
 from ..sensing.base import SensorError
 from .console import add_bus_arguments
 from .errors import EXIT_INTERRUPTED, EXIT_RUNTIME, EXIT_USAGE, RuntimeFailure, UsageError
+from .view.cli import add_view_arguments, view_address
 from .wiring import DEVICES, SENSORS
 
 
@@ -73,6 +74,7 @@ def add_run_parser(sub: argparse._SubParsersAction) -> None:  # type: ignore[typ
     p.add_argument("--test-port", action="store_true",
                    help="with --device can: the hand on the bus is an emulator (gripdrive sim-hand); drive its test "
                         "port (objects, the simulated user's presses). Implied by --emulate")
+    add_view_arguments(p)
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (repeatable)")
     p.set_defaults(func=cmd_run)
 
@@ -123,6 +125,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                          " (.blf, .asc, .log, .csv, .trc, ...)")
     for flag in ("save", "log", "record"):
         check_output_path(f"--{flag}", getattr(args, flag))
+    args.view_at = view_address(args)
     from .runner import Run
 
     run = Run(settings, args)

@@ -30,4 +30,10 @@ def _experiment(sub: Any) -> None:
     add_parser(sub)
 
 
-PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor, _sensor_check, _experiment]
+def _view(sub: Any) -> None:
+    from .view.cli import add_parser
+
+    add_parser(sub)
+
+
+PARSERS: list[Callable[[Any], None]] = [_sim_hand, _monitor, _sensor_check, _experiment, _view]

@@ -21,7 +21,7 @@ from ..sensing.registry import make_classifier
 from ..task import Task
 from .console import dumps, install_signal_handlers, now_iso, settings_dict
 from .errors import EXIT_INTERRUPTED, RuntimeFailure, UsageError
-from .metrics import episode_row, summarize
+from .metrics import RunningSummary, episode_row
 from .progress import Progress
 from .runlog import SCHEMA_VERSION, RunLog
 
@@ -75,10 +75,13 @@ class Run:
 
         return await wiring.build(self.settings, self.args, self.task, clock, stack)
 
-    def _on_tick(self, runlog: RunLog, progress: Progress) -> Callable[[dict[str, Any]], None] | None:
-        """Each tick's record to the run log (with --log-ticks) and to the live line (a terminal, real time)."""
-        sinks = [f for f, on in ((runlog.write, self.settings.loop.log_ticks), (progress.tick, progress.live))
-                 if on]
+    def _on_tick(self, runlog: RunLog, progress: Progress, view: Any) -> Callable[[dict[str, Any]], None] | None:
+        """Each tick's record to the run log (with --log-ticks), the live line (a terminal, real time) and the
+        clinician's page (with --view)."""
+        sinks: list[Callable[[dict[str, Any]], None]] = [
+            f for f, on in ((runlog.write, self.settings.loop.log_ticks), (progress.tick, progress.live)) if on]
+        if view is not None:
+            sinks.append(view.tick)
         if not sinks:
             return None
         if len(sinks) == 1:
@@ -113,11 +116,24 @@ class Run:
                       "sensor": args.sensor, "user": args.user, "settings": settings_dict(settings)})
         spec = self.task.spec
 
+        running = RunningSummary()
+        run_info = {"run_id": run_id, "agent": settings.learner.features, "seed": args.seed, "device": args.device,
+                    "sensor": args.sensor, "user": args.user, "started": now_iso()}
+        view_at = getattr(args, "view_at", None)
+        view = None
+        if view_at is not None:  # the clinician's page: fed every tick and episode, served once the run is up
+            from .view.model import ViewModel
+
+            view = ViewModel(self.task, run_info)
+
         def on_episode(r: EpisodeRecord) -> None:
-            runlog.write({"type": "episode", "run_id": run_id, "agent": settings.learner.features,
-                          **episode_row(r, spec)})
+            running.add(r)
+            row = {"type": "episode", "run_id": run_id, "agent": settings.learner.features, **episode_row(r, spec)}
+            runlog.write(row)
             runlog.flush()
             progress.episode(r)
+            if view is not None:
+                view.episode(row)
 
         interrupted = False
         async with AsyncExitStack() as stack:
@@ -127,7 +143,11 @@ class Run:
             loop = ControlLoop(device, agent, self.task, sensor, feedback,
                                make_classifier(settings.classifier), clock, source,
                                rate_hz=settings.loop.rate_hz, checkpoint=args.save, on_episode=on_episode,
-                               on_tick=self._on_tick(runlog, progress), observers=observers)
+                               on_tick=self._on_tick(runlog, progress, view), observers=observers)
+            if view is not None and view_at is not None:
+                from .view.live import serve_live_view
+
+                await serve_live_view(view, view_at, stack, loop, device, sensor, agent, runlog)
             main_task = asyncio.current_task()
             assert main_task is not None
             install_signal_handlers(asyncio.get_running_loop(), loop.request_stop, main_task,
@@ -136,13 +156,13 @@ class Run:
             print(f"gripdrive run: {settings.learner.features} agent, {args.device} device, {args.sensor} sensor, "
                   f"{mode}; Ctrl-C stops", file=sys.stderr, flush=True)
             try:
-                records = await loop.run(args.episodes)
+                await loop.run(args.episodes)
             except asyncio.CancelledError:
-                records, interrupted = loop.records, True
+                interrupted = True
             finally:
                 progress.close()
             interrupted = interrupted or loop.stopping
-            summary = summarize(records)
+            summary = running.result()
             summary["ticks"] = loop.stats.summary()
             if sensor is not None:
                 summary["sensor"] = sensor.health()

@@ -55,7 +55,7 @@ async def _run(block: Block) -> list[dict[str, Any]]:
     agent = make_learner(options.pop("kind", "sarsa"), spec.n_actions, options, block.seed + 2)
     loop = ControlLoop(device, agent, Task(spec), user, user, RollClassifier(), clock,
                        SimEpisodes(device.place_object, user, spec.n_objects, objects=block.objects),
-                       observers=[UserWatches(user)])
+                       observers=[UserWatches(user)], keep_records=None)
     try:
         records = await loop.run(len(block.objects))
     finally:
