@@ -186,6 +186,8 @@ class ViewServer:
             return _error(409, "a finished run (a log replay) has no controls")
         try:
             message = await request.json()
+        except web.HTTPRequestEntityTooLarge:
+            return _error(413, f"a control is at most {MAX_CONTROL_BYTES} bytes")
         except (json.JSONDecodeError, UnicodeDecodeError, ValueError):
             return _error(400, "the body is not JSON")
         try:
