@@ -29,6 +29,21 @@ if [ ! -x .venv/bin/python ]; then
 fi
 .venv/bin/python -m pip install -q --disable-pip-version-check -e '.[test]'
 
+# The browser tests drive a headless Chromium from Debian's packages; install it where it is missing (as root,
+# like the vcan VM's packages), then require it, so a CI run cannot skip them silently.
+if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then
+    if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+        echo "== installing chromium (headless browser tests)"
+        (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+            chromium) >/dev/null
+    fi
+fi
+if command -v chromium >/dev/null || command -v chromium-browser >/dev/null; then
+    export GRIPDRIVE_REQUIRE_BROWSER=1
+else
+    echo "scripts/test.sh: no Chromium and no root to install it: the browser tests are skipped" >&2
+fi
+
 echo "== ruff, mypy"
 .venv/bin/ruff check gripdrive sim_devices tests benchmarks
 .venv/bin/mypy gripdrive sim_devices
