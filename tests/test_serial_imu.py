@@ -69,3 +69,46 @@ async def test_lost_link_reads_unknown_and_reconnects():
     finally:
         await sensor.close()
         await emu.close()
+
+
+async def test_a_silent_port_is_found_at_start_up():
+    """A port that opens but never sends a valid line (a dead IMU, the wrong baud rate): one clear error."""
+    from gripdrive.sensing import SensorError
+
+    async def mute(reader, writer):
+        await reader.read()  # accept and say nothing
+
+    server = await asyncio.start_server(mute, "127.0.0.1", 0)
+    port = server.sockets[0].getsockname()[1]
+    sensor = SerialRollSensor(f"socket://127.0.0.1:{port}", reconnect_s=0.05)
+    await sensor.start()
+    try:
+        with pytest.raises(SensorError, match="no roll samples"):
+            await sensor.wait_connected(0.5)
+    finally:
+        await sensor.close()
+        server.close()
+
+
+async def test_an_imu_lost_mid_run_is_reported_reads_unknown_and_its_outage_is_counted(caplog):
+    emu = SerialImuEmulator(lambda: (-90.0, 0.9))
+    await emu.start()
+    port = int(emu.url.rsplit(":", 1)[1])
+    sensor = SerialRollSensor(emu.url, reconnect_s=0.05, silence_s=0.3)
+    await sensor.start()
+    try:
+        await sensor.wait_connected(3.0)
+        await emu.close()  # the IMU is unplugged
+        await until(lambda: sensor.health()["disconnects"] == 1, 5.0)
+        assert sensor.latest() is None and not sensor.connected
+        await asyncio.sleep(0.3)
+        emu = SerialImuEmulator(lambda: (-90.0, 0.9), port=port)  # plugged back in
+        await emu.start()
+        await until(lambda: sensor.connected, 5.0)
+        health = sensor.health()
+        assert health["disconnects"] == 1 and health["outage_s"] >= 0.3
+        messages = [r.getMessage() for r in caplog.records]
+        assert any("lost" in m for m in messages) and any("back after" in m for m in messages)
+    finally:
+        await sensor.close()
+        await emu.close()

@@ -16,15 +16,20 @@ reader resynchronises on the next ``$``. A line with no hand in view is ``$GDR,<
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import logging
 import threading
 import time
 from collections import Counter
 from collections.abc import Callable
 
-from .base import GestureSample, GestureSensor, Side
+from .base import GestureSample, GestureSensor, SensorError, Side
+
+log = logging.getLogger(__name__)
 
 MAX_LINE = 80
+SILENCE_S = 1.0  # no valid line for this long (at 50-100 Hz): the IMU is gone even if the port is open
 
 
 def checksum(body: bytes) -> int:
@@ -114,17 +119,46 @@ class SerialRollSensor(GestureSensor):
     """Reads in a thread (pyserial is blocking); the newest sample is handed over by assignment."""
 
     def __init__(self, port: str, baudrate: int = 115200, side: Side = "right",
-                 clock: Callable[[], float] = time.monotonic, reconnect_s: float = 0.5) -> None:
+                 clock: Callable[[], float] = time.monotonic, reconnect_s: float = 0.5,
+                 silence_s: float = SILENCE_S) -> None:
         self.port, self.baudrate, self.side, self.clock = port, baudrate, side, clock
-        self.reconnect_s = reconnect_s
+        self.reconnect_s, self.silence_s = reconnect_s, silence_s
         self.stats: Counter[str] = Counter()
         self._sample: GestureSample | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._last_seq: int | None = None
+        self._heard_at: float | None = None  # monotonic time of the last valid line
+        self._lost_at: float | None = None  # when the sensor went quiet or its port failed, after it had spoken
+        self._outage_s = 0.0
 
     def latest(self) -> GestureSample | None:
         return self._sample
+
+    @property
+    def connected(self) -> bool:
+        """The port is open and a valid line came within ``silence_s``."""
+        return self._heard_at is not None and self._lost_at is None
+
+    def health(self) -> dict[str, float]:
+        ongoing = time.monotonic() - self._lost_at if self._lost_at is not None else 0.0
+        return {"outage_s": round(self._outage_s + ongoing, 3), "disconnects": self.stats["disconnects"]}
+
+    async def wait_connected(self, timeout_s: float = 5.0) -> None:
+        """Until the first valid line; SensorError when none came within ``timeout_s`` (a wrong port, a dead
+        IMU, the wrong baud rate)."""
+        end = time.monotonic() + timeout_s
+        while self._heard_at is None:
+            if time.monotonic() > end:
+                raise SensorError(f"no roll samples on {self.port} at {self.baudrate} baud")
+            await asyncio.sleep(0.01)
+
+    def _went_quiet(self, why: str) -> None:
+        self._sample = None  # UNKNOWN until it is back
+        if self._heard_at is not None and self._lost_at is None:
+            self._lost_at = time.monotonic()
+            self.stats["disconnects"] += 1
+            log.warning("serial IMU on %s lost (%s): gestures UNKNOWN until it is back", self.port, why)
 
     async def start(self) -> None:
         import serial  # noqa: F401  (fail here, clearly, if pyserial is missing)
@@ -148,7 +182,7 @@ class SerialRollSensor(GestureSensor):
                 port = serial.serial_for_url(self.port, baudrate=self.baudrate, timeout=0.05)
             except (serial.SerialException, OSError, ValueError):
                 self.stats["open_failures"] += 1
-                self._sample = None
+                self._went_quiet("cannot open the port")
                 self._stop.wait(self.reconnect_s)
                 continue
             self.stats["opens"] += 1
@@ -158,12 +192,14 @@ class SerialRollSensor(GestureSensor):
                     data = port.read(256)
                     for line in reader.feed(data):
                         self._on_line(line)
+                    if self._heard_at is not None and time.monotonic() - self._heard_at > self.silence_s:
+                        self._went_quiet(f"no valid line for {self.silence_s:g} s")
             except (serial.SerialException, OSError):
                 self.stats["link_errors"] += 1
             finally:
                 with contextlib.suppress(Exception):
                     port.close()
-            self._sample = None  # link down: UNKNOWN
+            self._went_quiet("the port failed")
             self._stop.wait(self.reconnect_s)
 
     def _on_line(self, line: bytes) -> None:
@@ -173,6 +209,12 @@ class SerialRollSensor(GestureSensor):
             self.stats[f"bad_{e.args[0]}"] += 1
             return
         self.stats["samples"] += 1
+        self._heard_at = time.monotonic()
+        if self._lost_at is not None:
+            out = self._heard_at - self._lost_at
+            self._outage_s += out
+            self._lost_at = None
+            log.warning("serial IMU on %s back after %.1f s", self.port, out)
         if self._last_seq is not None:
             gap = (seq - self._last_seq - 1) & 0xFFFF
             if gap and gap < 0x8000:
