@@ -21,7 +21,7 @@ from gripdrive.app.view.controls import RunControls
 from gripdrive.app.view.model import ViewModel
 from gripdrive.app.view.server import ViewServer
 from gripdrive.clock import RealClock
-from gripdrive.control import ControlLoop
+from gripdrive.control import ControlLoop, TickStats
 from gripdrive.learner import PRODUCT_LEARNER, make_learner
 from gripdrive.sensing.base import RollClassifier
 from gripdrive.task import Task, TaskSpec
@@ -73,6 +73,7 @@ async def main_async(args: argparse.Namespace) -> dict[str, object]:
     task = Task(spec)
     loop = ControlLoop(device, agent, task, user, user, RollClassifier(), clock,
                        SimEpisodes(device.place_object, user, spec.n_objects), observers=[UserWatches(user)])
+    loop.stats = TickStats(keep=args.ticks + 10)  # every tick's lateness, in order, to tag by client
     model = ViewModel(task, {"run_id": "bench", "agent": "siv"})
     model.loop, model.device, model.sensor, model.classifier, model.agent = loop, device, user, loop.classifier, agent
     token = "benchmark-token-0123"

@@ -80,47 +80,77 @@ class EpisodeRecord:
         return self.final_grip == self.preferred_grip
 
 
+class Histogram:
+    """Counts of non-negative durations in log-spaced bins (100 a decade, 0.1 µs to 100 s: 2.3 % wide), plus
+    the exact maximum: percentiles over a run of any length in fixed memory (7 KiB)."""
+
+    LOW_S, PER_DECADE, DECADES = 1e-7, 100, 9
+
+    def __init__(self) -> None:
+        self.counts = array("Q", bytes(8 * (self.PER_DECADE * self.DECADES + 2)))  # + under- and overflow
+        self.n = 0
+        self.max = 0.0
+
+    def add(self, x: float) -> None:
+        self.n += 1
+        self.max = max(self.max, x)
+        if x < self.LOW_S:
+            self.counts[0] += 1  # below 0.1 µs: reported as 0
+            return
+        i = 1 + int(math.log10(x / self.LOW_S) * self.PER_DECADE)
+        self.counts[min(i, len(self.counts) - 1)] += 1
+
+    def percentile(self, q: float) -> float:
+        """The upper edge of the bin holding the q-quantile (never above the maximum seen)."""
+        if not self.n:
+            return 0.0
+        rank, seen = q * (self.n - 1), 0
+        for i, c in enumerate(self.counts):
+            seen += c
+            if seen > rank:
+                return 0.0 if i == 0 else min(self.max, self.LOW_S * 10 ** (i / self.PER_DECADE))
+        return self.max
+
+
 @dataclass
 class TickStats:
-    """Lateness (wake − deadline) and work time per tick, in seconds; overruns and skipped slots."""
+    """Lateness (wake − deadline) and work time per tick, in seconds; overruns and skipped slots. Percentiles
+    come from fixed-size histograms (a day-long run stays flat); the newest ``keep`` raw samples are kept for
+    whoever wants them in order (a benchmark), none by default."""
 
-    lateness: array = field(default_factory=lambda: array("d"))
-    work: array = field(default_factory=lambda: array("d"))
     overruns: int = 0
     skipped_slots: int = 0
-    limit: int = 1_000_000  # samples kept for the percentiles (the latest ones; ~16 MB): memory stays flat
+    keep: int = 0
     count: int = 0
+    lateness_hist: Histogram = field(default_factory=Histogram)
+    work_hist: Histogram = field(default_factory=Histogram)
+    lateness: deque[float] = field(default_factory=deque)
+    work: deque[float] = field(default_factory=deque)
+
+    def __post_init__(self) -> None:
+        self.lateness, self.work = deque(maxlen=self.keep), deque(maxlen=self.keep)
 
     def add(self, lateness_s: float, work_s: float) -> None:
         self.count += 1
-        if len(self.lateness) >= self.limit:  # keep the latest: drop the oldest half at once (amortised O(1))
-            del self.lateness[: self.limit // 2]
-            del self.work[: self.limit // 2]
-        self.lateness.append(lateness_s)
-        self.work.append(work_s)
+        self.lateness_hist.add(max(lateness_s, 0.0))
+        self.work_hist.add(max(work_s, 0.0))
+        if self.keep:
+            self.lateness.append(lateness_s)
+            self.work.append(work_s)
 
     @property
     def ticks(self) -> int:
         return self.count
 
     def summary(self) -> dict[str, Any]:
-        def pct(xs: Sequence[float], q: float) -> float:
-            if not xs:
-                return 0.0
-            s = sorted(xs)
-            return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
-
         ms = 1e3
-        return {
-            "ticks": self.ticks,
-            "lateness_ms": {"p50": round(pct(self.lateness, 0.5) * ms, 3),
-                            "p99": round(pct(self.lateness, 0.99) * ms, 3),
-                            "max": round(max(self.lateness, default=0.0) * ms, 3)},
-            "work_ms": {"p50": round(pct(self.work, 0.5) * ms, 3), "p99": round(pct(self.work, 0.99) * ms, 3),
-                        "max": round(max(self.work, default=0.0) * ms, 3)},
-            "overruns": self.overruns,
-            "skipped_slots": self.skipped_slots,
-        }
+
+        def figures(h: Histogram) -> dict[str, float]:
+            return {"p50": round(h.percentile(0.5) * ms, 3), "p99": round(h.percentile(0.99) * ms, 3),
+                    "max": round(h.max * ms, 3)}
+
+        return {"ticks": self.ticks, "lateness_ms": figures(self.lateness_hist), "work_ms": figures(self.work_hist),
+                "overruns": self.overruns, "skipped_slots": self.skipped_slots}
 
 
 class LoopObserver(Protocol):

@@ -339,7 +339,13 @@ def test_what_killed_runs_left_behind_is_cleaned_at_the_next_start(tmp_path):
 def test_tick_stats_count_every_tick_and_stay_bounded():
     from gripdrive.control import TickStats
 
-    stats = TickStats(limit=1000)
+    stats = TickStats(keep=1000)
     for i in range(4700):
         stats.add(0.001 * (i % 7), 0.0005)
-    assert stats.summary()["ticks"] == 4700 and len(stats.lateness) <= 1000
+    summary = stats.summary()
+    assert summary["ticks"] == 4700 and len(stats.lateness) == 1000
+    exact = sorted(0.001 * (i % 7) for i in range(4700))
+    for q, key in ((0.5, "p50"), (0.99, "p99")):  # the histogram's percentiles are within one bin (2.3 %)
+        true = exact[round(q * 4699)] * 1e3
+        assert true <= summary["lateness_ms"][key] <= true * 1.024 + 1e-9
+    assert summary["lateness_ms"]["max"] == 6.0 and TickStats().summary()["lateness_ms"]["p99"] == 0.0
