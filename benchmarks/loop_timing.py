@@ -114,7 +114,7 @@ def main() -> None:
     for t in threads:
         t.start()
     scheduling = raise_priority(args.fifo)
-    clocks: dict[str, SleepUntil] = {"gripdrive_clock": RealClock().sleep_until,
+    clocks: dict[str, SleepUntil] = {"gripdrive_clock_spin_2ms": RealClock().sleep_until,
                                      "thread_wake": ThreadWakeClock().sleep_until,
                                      "thread_wake_then_spin_0.5ms": ThreadWakeClock(0.0005).sleep_until,
                                      "plain_asyncio_sleep": plain_sleep_until}
