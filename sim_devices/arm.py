@@ -67,10 +67,19 @@ def _urdf(max_half_opening: float, travel: float) -> str:
   <material name="blue"><color rgba="0.2 0.35 0.8 1"/></material>
   <material name="orange"><color rgba="0.95 0.55 0.1 1"/></material>
   <link name="base"><inertial><mass value="0"/><inertia ixx="0" iyy="0" izz="0" ixy="0" ixz="0" iyz="0"/>
-    </inertial></link>
+    </inertial>
+    <!-- visual only (no collision, no mass): the gantry the carriage runs on, so a picture shows what holds
+         the hand up -->
+    <visual><origin xyz="{travel / 2} 0 0.135"/><geometry><box size="{travel + 0.12} 0.02 0.02"/></geometry>
+      <material name="grey"/></visual>
+    <visual><origin xyz="-0.05 0 {0.135 / 2 - WRIST_Z / 2}"/><geometry>
+      <box size="0.02 0.02 {0.135 + WRIST_Z}"/></geometry><material name="grey"/></visual>
+    <visual><origin xyz="{travel + 0.05} 0 {0.135 / 2 - WRIST_Z / 2}"/><geometry>
+      <box size="0.02 0.02 {0.135 + WRIST_Z}"/></geometry><material name="grey"/></visual>
+  </link>
   <link name="carriage">
     <inertial><mass value="1.0"/><inertia ixx="1e-3" iyy="1e-3" izz="1e-3" ixy="0" ixz="0" iyz="0"/></inertial>
-    <visual><origin xyz="0 0 0.10"/><geometry><box size="0.06 0.06 0.04"/></geometry>
+    <visual><origin xyz="0 0 0.105"/><geometry><box size="0.06 0.06 0.05"/></geometry>
       <material name="grey"/></visual>
   </link>
   <joint name="carriage_joint" type="prismatic">
@@ -81,6 +90,8 @@ def _urdf(max_half_opening: float, travel: float) -> str:
     <inertial><mass value="0.3"/><inertia ixx="1e-4" iyy="1e-4" izz="1e-4" ixy="0" ixz="0" iyz="0"/></inertial>
     <visual><origin xyz="0 0 0.005"/><geometry><box size="0.03 {2 * max_half_opening + 0.03} 0.01"/>
       </geometry><material name="blue"/></visual>
+    <visual><origin xyz="0 0 0.05"/><geometry><box size="0.012 0.012 0.09"/></geometry>
+      <material name="grey"/></visual>
   </link>
   <joint name="lift_joint" type="prismatic">
     <parent link="carriage"/><child link="wrist"/><axis xyz="0 0 1"/>
@@ -259,8 +270,9 @@ class SimArm:
     def render_rgb(self, width: int = 640, height: int = 480) -> np.ndarray:
         """The scene as an RGB array (tiny renderer: headless, no GPU)."""
         sim = self.sim
-        view = sim.computeViewMatrix(cameraEyePosition=[self.travel_m + 0.12, -0.42, 0.22],
-                                     cameraTargetPosition=[self.travel_m * 0.55, 0, 0.04],
+        # Low, from the front: the gap between a lifted object and the table shows.
+        view = sim.computeViewMatrix(cameraEyePosition=[self.travel_m + 0.16, -0.40, 0.09],
+                                     cameraTargetPosition=[self.travel_m * 0.6, 0, 0.07],
                                      cameraUpVector=[0, 0, 1])
         proj = sim.computeProjectionMatrixFOV(fov=55, aspect=width / height, nearVal=0.01, farVal=5)
         _, _, rgba, _, _ = sim.getCameraImage(width, height, view, proj, renderer=p.ER_TINY_RENDERER)

@@ -55,8 +55,8 @@ def test_study_metrics_on_a_hand_made_log():
             rows.append(row("siv", 0, e, 8, 1 if e <= 2 else 0, user=u))
             rows.append(row("nosiv", 0, e, 9, 1 if e <= 4 else 0, user=u))
     s = studies.study_summary(rows)["seed"]
-    assert s["pushes_siv_over_nosiv"]["mean"] == pytest.approx(0.5)
-    assert s["pushes_siv_over_baseline"]["mean"] == pytest.approx(2.0)
+    assert s["presses_siv_over_nosiv"]["mean"] == pytest.approx(0.5)
+    assert s["presses_siv_over_baseline"]["mean"] == pytest.approx(2.0)
     assert s["steps_per_episode_11_15"]["baseline"]["mean"] == 6 and s["optimum_steps"] == 6
 
 
@@ -74,7 +74,7 @@ def test_a_small_study_and_drift_run_from_the_cli(tmp_path):
     assert out.returncode == 0, out.stderr
     summary = json.loads(out.stdout)
     assert summary["seed"]["users"] == 3 and summary["6x3"]["optimum_steps"] == 6
-    assert (tmp_path / "s" / "study_6x3_pushes.png").exists()
+    assert (tmp_path / "s" / "study_6x3_presses.png").exists()
     out = subprocess.run([sys.executable, "-m", "gripdrive", "experiment", "drift", "--users", "2",
                           "--out", str(tmp_path / "d"), "--quiet"], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr

@@ -120,7 +120,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         rows = studies.run(studies.paper_blocks(args.seed, episodes=episodes, arm=args.arm, overrides=overrides),
                            args.executor, progress, args.workers)
         summary = studies.paper_summary(rows)
-        figures = studies.paper_figures(rows, out)
+        figures = studies.paper_figures(rows, out, seed=args.seed)
     elif name == "study":
         blocks = studies.study_blocks(args.users, args.seed, episodes=episodes, arm=args.arm,
                                       variants=_variants(args.variants), overrides=overrides)
@@ -132,7 +132,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
                                       variants=_variants(args.variants), overrides=overrides)
         rows = studies.run(blocks, args.executor, progress, args.workers)
         summary = studies.drift_summary(rows, before=episodes, seed=args.seed)
-        figures = [studies.drift_figure(summary, out)]
+        figures = [studies.drift_figure(summary, out, users=args.users, seed=args.seed)]
     wall = time.perf_counter() - t0
     ticks = sum(r["steps"] for r in rows)
     csv_path, json_path = output.write_rows(rows, out)

@@ -32,10 +32,17 @@ def pyplot():  # type: ignore[no-untyped-def]
     return plt
 
 
+def _caption(fig: Any, caption: str | None) -> None:
+    """What the figure is of (seed, runs × episodes), under it: a figure copied out of its page still says."""
+    if caption:
+        fig.text(0.01, 0.01, caption, fontsize=7, color="#555", ha="left", va="bottom")
+
+
 def bar_figure(path: Path, title: str, labels: Sequence[str], values: Sequence[float], ylabel: str,
-               errors: Sequence[tuple[float, float]] | None = None, reference: float | None = None) -> Path:
+               errors: Sequence[tuple[float, float]] | None = None, reference: float | None = None,
+               caption: str | None = None) -> Path:
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5, 3.4), dpi=100)
+    fig, ax = plt.subplots(figsize=(5, 3.6), dpi=100)
     yerr = None
     if errors is not None:
         yerr = [[v - lo for v, (lo, _) in zip(values, errors, strict=True)],
@@ -47,25 +54,34 @@ def bar_figure(path: Path, title: str, labels: Sequence[str], values: Sequence[f
         ax.legend()
     ax.set_title(title)
     ax.set_ylabel(ylabel)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.04 if caption else 0, 1, 1))
+    _caption(fig, caption)
     fig.savefig(path)
     plt.close(fig)
     return path
 
 
 def grouped_figure(path: Path, title: str, groups: Sequence[str], series: Mapping[str, Sequence[float]],
-                   ylabel: str) -> Path:
+                   ylabel: str, errors: Mapping[str, Sequence[tuple[float, float]]] | None = None,
+                   caption: str | None = None) -> Path:
+    """Bars per group and series, with 95 % intervals where ``errors`` has them; the legend sits under the
+    axes, where it cannot cover a bar."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(5.5, 3.4), dpi=100)
+    fig, ax = plt.subplots(figsize=(5.8, 3.9), dpi=100)
     width = 0.8 / max(1, len(series))
     for i, (name, vals) in enumerate(series.items()):
         xs = [g + (i - (len(series) - 1) / 2) * width for g in range(len(groups))]
-        ax.bar(xs, vals, width=width, label=name)
+        yerr = None
+        if errors is not None and name in errors:
+            yerr = [[v - lo for v, (lo, _) in zip(vals, errors[name], strict=True)],
+                    [hi - v for v, (_, hi) in zip(vals, errors[name], strict=True)]]
+        ax.bar(xs, vals, width=width, label=name, yerr=yerr, capsize=3)
     ax.set_xticks(range(len(groups)), groups)
     ax.set_title(title)
     ax.set_ylabel(ylabel)
-    ax.legend()
-    fig.tight_layout()
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=len(series), frameon=False, fontsize=8)
+    fig.tight_layout(rect=(0, 0.04 if caption else 0, 1, 1))
+    _caption(fig, caption)
     fig.savefig(path)
     plt.close(fig)
     return path

@@ -62,24 +62,26 @@ def paper_blocks(seed: int = 0, runs: int = 3, episodes: int = 15, arm: str = "p
     return [replace(b, order=i + 1) for i, b in enumerate(blocks)]
 
 
-def paper_figures(rows: list[dict[str, Any]], out_dir: Path) -> list[Path]:
+def paper_figures(rows: list[dict[str, Any]], out_dir: Path, seed: int = 0) -> list[Path]:
     runs = sorted({r["run"] for r in rows})
     by = group(rows, "agent", "run")
     steps = {a: [mean(by[(a, run)], "steps") for run in runs] for a in AGENTS}
-    pushes = {a: [mean(by[(a, run)], "presses") for run in runs] for a in AGENTS}
+    presses = {a: [mean(by[(a, run)], "presses") for run in runs] for a in AGENTS}
     per_agent = group(rows, "agent")
     labels = list(AGENTS)
+    episodes = len(by[(AGENTS[0], runs[0])]) if runs else 0
+    caption = f"the seed's protocol, seed {seed}: {len(runs)} runs × {episodes} episodes per method"
     figs = [
         output.grouped_figure(out_dir / "fig_a_steps_per_run.png", "(a) average steps per run",
-                              [f"run {r}" for r in runs], steps, "steps / episode"),
-        output.grouped_figure(out_dir / "fig_b_pushes_per_run.png", "(b) average pushes per run",
-                              [f"run {r}" for r in runs], pushes, "pushes / episode"),
+                              [f"run {r}" for r in runs], steps, "steps / episode", caption=caption),
+        output.grouped_figure(out_dir / "fig_b_presses_per_run.png", "(b) average presses per run",
+                              [f"run {r}" for r in runs], presses, "presses / episode", caption=caption),
         output.bar_figure(out_dir / "fig_c_total_steps.png", "(c) total steps per method", labels,
-                          [total(per_agent[(a,)], "steps") for a in labels], "steps"),
+                          [total(per_agent[(a,)], "steps") for a in labels], "steps", caption=caption),
         output.bar_figure(out_dir / "fig_d_total_reward.png", "(d) total reward per method", labels,
-                          [total(per_agent[(a,)], "reward") for a in labels], "reward"),
-        output.bar_figure(out_dir / "fig_e_total_pushes.png", "(e) total pushes per method", labels,
-                          [total(per_agent[(a,)], "presses") for a in labels], "pushes"),
+                          [total(per_agent[(a,)], "reward") for a in labels], "reward", caption=caption),
+        output.bar_figure(out_dir / "fig_e_total_presses.png", "(e) total presses per method", labels,
+                          [total(per_agent[(a,)], "presses") for a in labels], "presses", caption=caption),
     ]
     return figs
 
@@ -181,7 +183,7 @@ def study_summary(rows: list[dict[str, Any]], seed: int = 0,
         per_user = group(vrows, "user", "agent")
         users = sorted({r["user"] for r in vrows})
         agents = [a for a in AGENTS if any((u, a) in per_user for u in users)]
-        pushes = {a: [total(per_user[(u, a)], "presses") for u in users] for a in agents}
+        presses = {a: [total(per_user[(u, a)], "presses") for u in users] for a in agents}
         late_rows = {a: [[r for r in per_user[(u, a)] if 11 <= r["episode"] <= 15] for u in users] for a in agents}
         late = {a: [mean(rs, "steps") for rs in late_rows[a]] for a in agents}
         done = {a: [sum(r["outcome"] == "grasped" for r in rs) / len(rs) if rs else float("nan")
@@ -192,21 +194,23 @@ def study_summary(rows: list[dict[str, Any]], seed: int = 0,
         opt = optimum(variant) if optimum else vrows[0]["optimum_steps"]
         v: dict[str, Any] = {
             "users": len(users),
-            "pushes_per_user": {a: _ci(bootstrap_ci(pushes[a], seed=seed)) for a in agents},
+            "episodes": n_episodes,
+            "seed": seed,
+            "presses_per_user": {a: _ci(bootstrap_ci(presses[a], seed=seed)) for a in agents},
             "steps_per_episode_11_15": {a: _ci(bootstrap_ci(late[a], seed=seed)) for a in agents},
             "optimum_steps": opt,
             "steps_11_15_over_optimum": {a: round(float(np.nanmean(late[a])) / opt, 3) for a in agents},
             "completion_rate_11_15": {a: _ci(bootstrap_ci(done[a], seed=seed)) for a in agents},
-            "presses_per_approach": {a: _ci(ratio_ci(pushes[a], approaches[a], seed=seed)) for a in agents},
+            "presses_per_approach": {a: _ci(ratio_ci(presses[a], approaches[a], seed=seed)) for a in agents},
             # Users whose preference was never met count as n_episodes + 1 (a floor on the true figure).
             "episodes_to_learn": {a: _ci(bootstrap_ci([n_episodes + 1 if e is None else e for e in learned[a]],
                                                       seed=seed)) for a in agents},
             "learned_by_users": {a: round(sum(e is not None for e in learned[a]) / len(users), 3) for a in agents},
         }
         if {"siv", "nosiv"} <= set(agents):
-            v["pushes_siv_over_nosiv"] = _ci(ratio_ci(pushes["siv"], pushes["nosiv"], seed=seed))
+            v["presses_siv_over_nosiv"] = _ci(ratio_ci(presses["siv"], presses["nosiv"], seed=seed))
         if {"siv", "baseline"} <= set(agents):
-            v["pushes_siv_over_baseline"] = _ci(ratio_ci(pushes["siv"], pushes["baseline"], seed=seed))
+            v["presses_siv_over_baseline"] = _ci(ratio_ci(presses["siv"], presses["baseline"], seed=seed))
         out[variant] = v
     return out
 
@@ -224,15 +228,18 @@ def study_figures(summary: dict[str, Any], out_dir: Path) -> list[Path]:
     figs = []
     for variant, s in summary.items():
         labels = list(AGENTS)
-        p = s["pushes_per_user"]
-        figs.append(output.bar_figure(out_dir / f"study_{variant}_pushes.png",
-                                      f"pushes per user over 15 episodes ({variant}, n={s['users']})", labels,
-                                      [p[a]["mean"] for a in labels], "pushes", [tuple(p[a]["ci95"]) for a in labels]))
+        p = s["presses_per_user"]
+        caption = (f"variant {variant}, seed {s.get('seed', 0)}: {s['users']} users × "
+                   f"{s.get('episodes', 15)} episodes per method; bars: 95 % bootstrap intervals")
+        figs.append(output.bar_figure(out_dir / f"study_{variant}_presses.png",
+                                      f"presses per user over {s.get('episodes', 15)} episodes ({variant})", labels,
+                                      [p[a]["mean"] for a in labels], "presses", [tuple(p[a]["ci95"]) for a in labels],
+                                      caption=caption))
         st = s["steps_per_episode_11_15"]
         figs.append(output.bar_figure(out_dir / f"study_{variant}_late_steps.png",
                                       f"steps per episode, episodes 11-15 ({variant})", labels,
                                       [st[a]["mean"] for a in labels], "steps", [tuple(st[a]["ci95"]) for a in labels],
-                                      reference=s["optimum_steps"]))
+                                      reference=s["optimum_steps"], caption=caption))
     return figs
 
 
@@ -284,13 +291,18 @@ def drift_summary(rows: list[dict[str, Any]], before: int = 15, seed: int = 0) -
     return out
 
 
-def drift_figure(summary: dict[str, Any], out_dir: Path) -> Path:
-    labels = [f"{v} {a}" for v in summary for a in AGENTS]
-    return output.grouped_figure(out_dir / "drift_presses.png", "presses to (re)learn preference B", labels,
-                                 {"after a change": [summary[v][a]["presses_after_change"]["mean"]
-                                                     for v in summary for a in AGENTS],
-                                  "from scratch": [summary[v][a]["presses_from_scratch"]["mean"]
-                                                   for v in summary for a in AGENTS]}, "presses over 15 episodes")
+def drift_figure(summary: dict[str, Any], out_dir: Path, users: int | None = None, seed: int = 0) -> Path:
+    labels = [f"{v}\n{a}" for v in summary for a in AGENTS]
+    series = {"after a change": "presses_after_change", "from scratch": "presses_from_scratch"}
+    who = f"{users} users" if users else "users"
+    return output.grouped_figure(
+        out_dir / "drift_presses.png", "presses to (re)learn preference B", labels,
+        {name: [summary[v][a][key]["mean"] for v in summary for a in AGENTS] for name, key in series.items()},
+        "presses over 15 episodes",
+        errors={name: [tuple(summary[v][a][key]["ci95"]) for v in summary for a in AGENTS]
+                for name, key in series.items()},
+        caption=f"seed {seed}: {who} × (15 episodes of preference A, then 15 of B) per method; "
+                "bars: 95 % bootstrap intervals")
 
 
 Progress = Callable[[int, int, Block], None]
