@@ -4,6 +4,7 @@ resident set size; the figure is the growth from the end of the warm-up to the e
 Usage: python benchmarks/soak.py [--episodes 60000] [--warmup 0.1] -- RUN FLAGS...
 e.g.   python benchmarks/soak.py --episodes 60000 -- --device sim --arm kinematic
        python benchmarks/soak.py --episodes 60000 -- --device can -i virtual -c soak --emulate --arm kinematic
+       python benchmarks/soak.py --realtime --episodes 1200 -- --sensor leap --arm kinematic   # ~30 min
 About 15 ticks an episode once learned, so 60,000 episodes are ~900,000 ticks (24 h at 10 Hz is 864,000).
 """
 
@@ -32,6 +33,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=60000)
     ap.add_argument("--warmup", type=float, default=0.1, help="fraction of the wall time before the baseline")
+    ap.add_argument("--realtime", action="store_true", help="the real clock at 10 Hz instead of --fast")
     ap.add_argument("run_flags", nargs=argparse.REMAINDER)
     args = ap.parse_args()
     flags = [f for f in args.run_flags if f != "--"]
@@ -49,7 +51,8 @@ def main() -> None:
         sampler = threading.Thread(target=sample, daemon=True)
         sampler.start()
         with contextlib.redirect_stdout(out):
-            code = gripdrive_main(["run", "--fast", "--episodes", str(args.episodes), "--json", "--log", str(log),
+            speed = [] if args.realtime else ["--fast"]
+            code = gripdrive_main(["run", *speed, "--episodes", str(args.episodes), "--json", "--log", str(log),
                                    "--save", str(save), *flags])
         done.set()
         wall = time.monotonic() - t0
@@ -57,7 +60,8 @@ def main() -> None:
     start = t0 + args.warmup * wall
     after = [kib for t, kib in samples if t >= start]
     base = after[0] if after else 0
-    print(json.dumps({"benchmark": "soak", "run": flags, "exit": code, "wall_s": round(wall, 1),
+    print(json.dumps({"benchmark": "soak", "run": flags, "realtime": args.realtime, "exit": code,
+                      "wall_s": round(wall, 1),
                       "episodes": summary.get("episodes"), "ticks": summary.get("ticks", {}).get("ticks"),
                       "rss_mib": {"after_warmup": round(base / 1024, 2), "end": round(after[-1] / 1024, 2) if after
                                   else None, "max": round(max(after) / 1024, 2) if after else None},

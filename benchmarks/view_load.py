@@ -16,6 +16,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+from pathlib import Path
 
 from gripdrive.app.view.controls import RunControls
 from gripdrive.app.view.model import ViewModel
@@ -48,20 +49,35 @@ def pct(xs: list[float], q: float) -> float:
     return round(s[min(len(s) - 1, int(round(q * (len(s) - 1))))] * 1e3, 3) if s else float("nan")
 
 
-async def browser_turns(url: str, on: float, off: float) -> None:
+async def browser_turns(url: str, on: float, off: float, ready: asyncio.Event) -> None:
+    """One headless Chromium for the whole run (its start-up is not the page's cost): the page is opened in a
+    tab for ``on`` seconds, then the tab is closed for ``off`` seconds."""
+    import aiohttp
+
     exe = next((p for p in map(shutil.which, ("chromium", "chromium-browser")) if p), None)
     assert exe, "no Chromium for --client browser"
-    while True:
-        with tempfile.TemporaryDirectory() as profile:
-            proc = subprocess.Popen([exe, "--headless=new", "--no-sandbox", "--disable-gpu",
-                                     f"--user-data-dir={profile}", url], stdout=subprocess.DEVNULL,
-                                    stderr=subprocess.DEVNULL)
-            try:
-                await asyncio.sleep(on)
-            finally:
-                proc.terminate()
-                proc.wait()
-        await asyncio.sleep(off)
+    with tempfile.TemporaryDirectory() as profile:
+        proc = subprocess.Popen([exe, "--headless=new", "--no-sandbox", "--disable-gpu", "--remote-debugging-port=0",
+                                 f"--user-data-dir={profile}", "about:blank"], stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        try:
+            port_file = Path(profile) / "DevToolsActivePort"
+            while not (port_file.exists() and port_file.read_text().strip()):
+                await asyncio.sleep(0.1)
+            devtools = f"http://127.0.0.1:{port_file.read_text().split()[0]}"
+            await asyncio.sleep(3.0)  # let it settle before the measured run begins
+            ready.set()
+            async with aiohttp.ClientSession() as s:
+                while True:
+                    async with s.put(f"{devtools}/json/new?{url}") as r:
+                        tab = (await r.json())["id"]
+                    await asyncio.sleep(on)
+                    async with s.get(f"{devtools}/json/close/{tab}") as r:
+                        await r.read()
+                    await asyncio.sleep(off)
+        finally:
+            proc.terminate()
+            proc.wait()
 
 
 async def main_async(args: argparse.Namespace) -> dict[str, object]:
@@ -97,7 +113,9 @@ async def main_async(args: argparse.Namespace) -> dict[str, object]:
         turns = None
     else:
         client = None
-        turns = asyncio.create_task(browser_turns(url + f"?token={token}", args.on, args.off))
+        ready = asyncio.Event()
+        turns = asyncio.create_task(browser_turns(url + f"?token={token}", args.on, args.off, ready))
+        await ready.wait()
     try:
         await loop.run(10**9)
     finally:

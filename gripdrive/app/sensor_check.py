@@ -18,7 +18,8 @@ from ..sensing.base import RollClassifier
 def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
     p = sub.add_parser("sensor-check", help="print live hand roll and hand state (to set thresholds)",
                        description="Print the gesture sensor's roll, confidence and the classified hand state.")
-    p.add_argument("--sensor", choices=["leap", "leapc", "serial"], default="leap")
+    p.add_argument("--sensor", choices=["leap", "leapc", "serial"], default="leap",
+                   help="which sensor to check (default leap)")
     p.add_argument("--leap-url", help="Leap WebSocket URL (none: a sweeping emulator)")
     p.add_argument("--serial-port", help="serial port or URL (none: a sweeping emulator)")
     p.add_argument("--config", help="settings file: its [classifier] section sets the thresholds")

@@ -18,7 +18,7 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
                        description="Reproduce the seed's experiment and extend it, with simulated users.")
     esub = p.add_subparsers(dest="experiment", required=True)
     common = argparse.ArgumentParser(add_help=False)
-    common.add_argument("--seed", type=int, default=0)
+    common.add_argument("--seed", type=int, default=0, help="seed of every random source (default 0)")
     common.add_argument("--out", type=Path, help="output directory (default runs/<experiment>-seed<S>)")
     common.add_argument("--executor", choices=["local", "serial", "ray"], default="local",
                         help="local process pool (default), one process, or Ray (if installed)")
@@ -31,16 +31,19 @@ def add_parser(sub) -> None:  # type: ignore[no-untyped-def]
                                                                    "and 15 after the change)")
     common.add_argument("--json", action="store_true", help="print only the summary JSON on stdout")
     pp = esub.add_parser("paper", parents=[common], help="3 agents x 3 runs x 15 episodes, physics + simulated user")
-    pp.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet")
+    pp.add_argument("--arm", choices=["pybullet", "kinematic"], default="pybullet",
+                    help="the simulated arm (default pybullet: the seed's protocol with physics)")
     ps = esub.add_parser("study", parents=[common], help="many simulated users, with 95%% bootstrap CIs")
-    ps.add_argument("--users", type=int, default=100)
+    ps.add_argument("--users", type=int, default=100, help="simulated users per variant (default 100)")
     ps.add_argument("--variants", default=",".join(studies.DEFAULT_VARIANTS),
                     help="comma list of: " + ", ".join(studies.VARIANTS) + " (default: %(default)s)")
-    ps.add_argument("--arm", choices=["pybullet", "kinematic"], default="kinematic")
+    ps.add_argument("--arm", choices=["pybullet", "kinematic"], default="kinematic",
+                    help="the simulated arm (default kinematic: fast)")
     pd = esub.add_parser("drift", parents=[common], help="the user's preference changes at episode 15")
-    pd.add_argument("--users", type=int, default=30)
+    pd.add_argument("--users", type=int, default=30, help="simulated users per variant (default 30)")
     pd.add_argument("--variants", default="seed,product", help="comma list of learner variants (default: %(default)s)")
-    pd.add_argument("--arm", choices=["pybullet", "kinematic"], default="kinematic")
+    pd.add_argument("--arm", choices=["pybullet", "kinematic"], default="kinematic",
+                    help="the simulated arm (default kinematic: fast)")
     p.set_defaults(func=cmd_experiment)
 
 
