@@ -4,7 +4,14 @@
 const TOKEN = document.querySelector('meta[name="gripdrive-token"]').content;
 const MODE = document.querySelector('meta[name="gripdrive-mode"]').content;
 const $ = (id) => document.getElementById(id);
-const text = (id, v) => { $(id).textContent = v === null || v === undefined ? "-" : String(v); };
+// Only what changed is written: an unchanged value costs the browser no layout or paint (the page runs beside
+// the 10 Hz loop, often on the same small machine).
+const text = (id, v) => {
+  const s = v === null || v === undefined ? "-" : String(v);
+  const e = $(id);
+  if (e.textContent !== s) e.textContent = s;
+};
+const TABLE_ROWS = 60;  // the newest episodes on the page; the report has more
 let grips = 0;
 let contextsShown = "";
 window.gripdrive = { updates: 0, history: null, now: null };  // for tests and the curious
@@ -68,7 +75,7 @@ function showHistory(h) {
   plot($("plot-steps"), h.steps_per_episode, "steps per episode");
   showBeliefs(h.beliefs);
   const body = $("episodes").tBodies[0];
-  body.replaceChildren(...h.episodes.slice().reverse().map((e) => row([
+  body.replaceChildren(...h.episodes.slice(-TABLE_ROWS).reverse().map((e) => row([
     e.episode + 1, e.object + 1, e.final_grip === null ? "-" : e.final_grip + 1,
     e.preferred_grip === null ? "?" : e.preferred_grip + 1, e.presses, e.steps, e.outcome])));
 }
@@ -107,9 +114,10 @@ function showBeliefs(b) {
     const tr = table.tBodies[0].rows[i];
     c.q.forEach((q, g) => {
       const td = tr.cells[g + 1];
-      td.textContent = q.toFixed(3);
+      if (td.textContent !== q.toFixed(3)) td.textContent = q.toFixed(3);
       const f = hi > lo ? (q - lo) / (hi - lo) : 0.5;
-      td.style.background = `hsl(${Math.round(10 + 110 * f)}, 70%, ${Math.round(88 - 25 * f)}%)`;
+      const colour = `hsl(${Math.round(10 + 110 * f)}, 70%, ${Math.round(88 - 25 * f)}%)`;
+      if (td.dataset.colour !== colour) { td.style.background = colour; td.dataset.colour = colour; }
       td.classList.toggle("pick", c.pick === g);
     });
     tr.dataset.pick = c.pick === null ? "tie" : String(c.pick);
