@@ -313,7 +313,7 @@ class ControlLoop:
             obs.after_command(after, self.tick_index)
         if self.on_tick is not None:
             self.on_tick({"type": "tick", "tick": self.tick_index, "episode": self._episode, "t": round(now, 4),
-                          "position": after.position, "grip": after.grip, "gesture": int(hand),
+                          "position": after.position, "phase": self.tracker.state.phase.value, "grip": after.grip, "gesture": int(hand),
                           "presses": len(presses), "reward": reward,
                           "action": None if action is None else self.task.spec.action_name(action),
                           "command": command.kind.name})

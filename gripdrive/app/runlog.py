@@ -7,8 +7,11 @@ Schema (version 1), one JSON object per line, by ``type``:
   ``preferred_grip`` (index, or null when unknown), ``final_grip``, ``correct`` (final grip is the
   preferred one; null if unknown or not grasped), ``steps`` (learner actions), ``presses``, ``reward``
   (sum over the episode), ``outcome`` (grasped | truncated | aborted).
-* ``tick`` (with ``--log-ticks``): ``tick``, ``episode``, ``t`` (clock seconds), ``position``, ``grip``,
+* ``tick`` (with ``--log-ticks``): ``tick``, ``episode``, ``t`` (clock seconds), ``position``, ``phase``
+  (station | moving | returning | grasped), ``grip``,
   ``gesture`` (-1/0/1), ``presses`` (this tick), ``reward``, ``action`` (name or null), ``command``.
+* ``control`` (with ``--view``): a clinician's control: ``time``, ``t``, ``who``, ``address``, ``action`` (pause |
+  resume | prefer | reset) and, for prefer, ``context``, ``grip``, ``q_rise``.
 * ``summary``: the run's summary (as ``--json`` prints it).
 Every seed figure (steps, presses, reward per agent, run and episode) is a sum or mean over ``episode``
 records.

@@ -38,7 +38,7 @@ function showNow(n) {
   window.gripdrive.now = n;
   text("hand-episode", n.episode === null || n.episode === undefined ? null : n.episode + 1);
   text("hand-tick", n.tick);
-  text("hand-position", n.position);
+  text("hand-position", n.phase ? `${n.position} (${n.phase})` : n.position);
   text("hand-grip", n.grip === null || n.grip === undefined ? "none" : "grip " + (n.grip + 1));
   text("hand-command", n.action || n.command);
   if (n.device) {
