@@ -279,27 +279,26 @@ class ControlLoop:
             # is now, not the verdict the user gave at the end of the last episode.
             obj = self.source.begin(self._episode)
             self._preferred = self.source.preferred_grip(obj)
-            self.tracker.begin(obj)
         hand = self.classifier.classify(self.sensor.latest() if self.sensor else None, now)
         if starting:
             # Presses before the episode began are about the last one's home run: not this episode's.
-            mask = self.task.mask(self.tracker.state)
-            action = self._decide(None, self.tracker.features(int(hand)), mask)
+            first, mask = self.tracker.start(obj, int(hand))
+            action = self._decide(None, first, mask)
             self._in_episode = True
             command = action_command(self.task, action)
         else:
-            seen = self.tracker.observe(state, len(presses))
+            seen = self.tracker.observe(state, len(presses), int(hand))
             reward = seen.reward
             if seen.terminal or seen.truncated:
                 if self._agent_in_episode and seen.terminal:
                     self.agent.end(seen.reward)
                 elif self._agent_in_episode:
-                    self.agent.truncate(seen.reward, self.tracker.features(int(hand)), seen.mask)
+                    self.agent.truncate(seen.reward, seen.obs, seen.mask)
                 self._agent_in_episode = False
                 self._finish_episode("grasped" if seen.terminal else "truncated")
                 command = Command(CommandKind.HOME)
             else:
-                action = self._decide(seen.reward, self.tracker.features(int(hand)), seen.mask)
+                action = self._decide(seen.reward, seen.obs, seen.mask)
                 command = action_command(self.task, action)
         if self.agent.nonfinite_q > self._nonfinite_reported:
             self._nonfinite_reported = self.agent.nonfinite_q
@@ -313,7 +312,8 @@ class ControlLoop:
             obs.after_command(after, self.tick_index)
         if self.on_tick is not None:
             self.on_tick({"type": "tick", "tick": self.tick_index, "episode": self._episode, "t": round(now, 4),
-                          "position": after.position, "phase": self.tracker.state.phase.value, "grip": after.grip, "gesture": int(hand),
+                          "position": after.position, "phase": self.tracker.state.phase.value,
+                          "grip": after.grip, "gesture": int(hand),
                           "presses": len(presses), "reward": reward,
                           "action": None if action is None else self.task.spec.action_name(action),
                           "command": command.kind.name})

@@ -1,8 +1,10 @@
 """Episode bookkeeping over a device's state: the task phase, the mask, rewards, termination.
 
-The device reports where the hand is (position, grip, grasp); the user's presses arrive separately. The
-tracker combines the two under the task rules (``gripdrive.task``), so the control loop, the Gymnasium env
-and the experiments share one reading of "what may the learner do now, and what did that earn".
+The device reports where the hand is (position, grip, grasp); the user's presses and gesture arrive
+separately. The tracker combines them under the task rules (``gripdrive.task``): ``start`` and ``observe`` are
+the tick's environment half — (device state, presses, gesture) → (observation, reward, mask, terminal,
+truncated) — which the control loop wraps with device I/O and the learner, and the Gymnasium env with Gym's
+``reset``/``step``: one reading of "what may the learner do now, and what did that earn" for both.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ class Observed:
     terminal: bool
     truncated: bool
     presses: int
+    obs: dict[str, float]  # what every feature set draws from, after this tick (see EpisodeTracker.features)
 
 
 class EpisodeTracker:
@@ -41,8 +44,13 @@ class EpisodeTracker:
         """One action was sent to the device."""
         self.state = replace(self.state, steps=self.state.steps + 1)
 
-    def observe(self, device: DeviceState, presses: int) -> Observed:
-        """Fold the device's new state and this tick's presses into the episode.
+    def start(self, object_class: int, gesture: int) -> tuple[dict[str, float], list[bool]]:
+        """Begin an episode with this object: the first observation and what the learner may do."""
+        self.begin(object_class)
+        return self.features(gesture), self.task.mask(self.state)
+
+    def observe(self, device: DeviceState, presses: int, gesture: int = 0) -> Observed:
+        """Fold the device's new state, this tick's presses and the gesture read now into the episode.
 
         Several presses within one tick count as one: a bouncing button, a key's auto-repeat or the space bar
         and the hand's button pressed together are one verdict on one action, not several."""
@@ -69,7 +77,7 @@ class EpisodeTracker:
         self.state = after
         self.total_reward += reward
         truncated = not after.terminal and after.steps >= self.task.spec.max_steps
-        return Observed(self.task.mask(after), reward, after.terminal, truncated, presses)
+        return Observed(self.task.mask(after), reward, after.terminal, truncated, presses, self.features(gesture))
 
     def features(self, gesture: int) -> dict[str, float]:
         """The observation every feature set draws from (the learner picks its fields)."""

@@ -90,14 +90,12 @@ class GripSelectEnv(gym.Env):
                                             dtype=np.float32)
         self.action_space = spaces.Discrete(self.task_spec.n_actions)
         self._episode = -1
-        self._hand_state = 0
 
     def _now(self) -> float:
         return self.tick * self.tick_s
 
-    def _obs(self) -> np.ndarray:
-        f = self.tracker.features(self._hand_state)
-        return np.array([clip_field(k, f[k]) for k in self.fields], dtype=np.float32)
+    def _array(self, obs: dict[str, float]) -> np.ndarray:
+        return np.array([clip_field(k, obs[k]) for k in self.fields], dtype=np.float32)
 
     def action_masks(self) -> np.ndarray:
         """The actions available now (True = allowed), as sb3-contrib's MaskablePPO asks for them."""
@@ -122,12 +120,12 @@ class GripSelectEnv(gym.Env):
         obj = (options or {}).get("object_class")
         obj = int(self.np_random.integers(self.task_spec.n_objects)) if obj is None else int(obj)
         self.hand.place_object(obj)
-        self.tracker.begin(obj)
         self.classifier.state = self.classifier.state.UNKNOWN
         self.user.begin_episode(self._episode, obj)
         self.user.watch(self.hand.state(), self.tick)
-        self._hand_state = int(self.classifier.classify(self.user.latest(), self._now()))
-        return self._obs(), self._info(self.task.mask(self.tracker.state))
+        gesture = int(self.classifier.classify(self.user.latest(), self._now()))
+        obs, mask = self.tracker.start(obj, gesture)  # the loop's own episode start (gripdrive.episode)
+        return self._array(obs), self._info(mask)
 
     def step(self, action: int) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         assert self.user is not None, "reset() first"
@@ -144,11 +142,11 @@ class GripSelectEnv(gym.Env):
         self.tracker.acted()
         state = self.hand.state()
         self.user.watch(state, self.tick)
-        seen = self.tracker.observe(state, len(self.user.drain()))
-        self._hand_state = int(self.classifier.classify(self.user.latest(), self._now()))
+        gesture = int(self.classifier.classify(self.user.latest(), self._now()))
+        seen = self.tracker.observe(state, len(self.user.drain()), gesture)  # the loop's own tick
         info = self._info(seen.mask, invalid_action=invalid)
         reward = seen.reward + (self.invalid_penalty if invalid else 0.0)
-        return self._obs(), reward, seen.terminal, seen.truncated, info
+        return self._array(seen.obs), reward, seen.terminal, seen.truncated, info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

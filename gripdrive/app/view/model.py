@@ -65,7 +65,8 @@ class ViewModel:
     def now(self) -> dict[str, Any]:
         t = self.last_tick or {}
         out: dict[str, Any] = {"mode": self.mode, "tick": t.get("tick"), "episode": t.get("episode"),
-                               "position": t.get("position"), "phase": t.get("phase"), "grip": t.get("grip"), "command": t.get("command"),
+                               "position": t.get("position"), "phase": t.get("phase"), "grip": t.get("grip"),
+                               "command": t.get("command"),
                                "action": t.get("action"), "gesture": GESTURE_NAMES.get(t.get("gesture", 0)),
                                "presses_total": self.presses_total, "last_press": self.last_press,
                                "learning": None if self.loop is None else self.loop.learning}
