@@ -89,3 +89,21 @@ def test_ray_gives_the_same_rows_as_the_local_pool():
         assert run_blocks(blocks, executor="ray") == run_blocks(blocks, executor="local")
     finally:
         ray.shutdown()
+
+
+def test_a_prior_variant_trains_on_held_out_users_and_every_user_starts_from_a_copy(tmp_path):
+    from gripdrive.app.experiments import studies
+    from gripdrive.app.experiments.blocks import block_learner, run_blocks
+
+    priors = {"product-prior": studies.train_priors("product-prior", tmp_path, users=2, episodes=3)}
+    assert sorted(priors["product-prior"]) == ["baseline", "nosiv", "siv"]
+    blocks = studies.study_blocks(2, 0, episodes=3, variants=("product-prior",), priors=priors)
+    held_out = {b.seed for b in studies.study_blocks(2, studies.PRIOR_SEED_OFFSET, episodes=3,
+                                                     variants=("product-prior",))}
+    assert held_out.isdisjoint({b.seed for b in blocks}), "the prior never saw the study's users"
+    siv = next(b for b in blocks if b.agent == "siv")
+    a, b = block_learner(siv), block_learner(siv)
+    assert a.weights.any() and (a.weights == b.weights).all(), "a copy of the trained prior, the same each time"
+    assert run_blocks(blocks[:3], executor="serial") == run_blocks(blocks[:3], executor="serial")
+    with pytest.raises(ValueError, match="needs a prior"):
+        studies.study_blocks(1, 0, episodes=3, variants=("product-prior",), priors={})

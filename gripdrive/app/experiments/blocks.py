@@ -10,7 +10,7 @@ from typing import Any
 
 from ...clock import VirtualClock
 from ...control import ControlLoop
-from ...learner import make_learner
+from ...learner import load, make_learner
 from ...sensing.base import RollClassifier
 from ...task import Task, TaskSpec
 from ..metrics import episode_row
@@ -35,13 +35,33 @@ class Block:
     learner: tuple[tuple[str, Any], ...] = ()  # learner options, e.g. (("q_learning", True),); "kind" picks one
     user_profile: tuple[tuple[str, Any], ...] = ()  # UserProfile overrides
     arm: str = "pybullet"
+    start_from: str | None = None  # a learner file (a prior) to start from instead of a fresh learner
+
+
+def block_learner(block: Block) -> Any:
+    """The block's learner: fresh from its options, or a copy of ``start_from`` (its random source reseeded
+    from the block, so blocks stay independent and reproducible)."""
+    if block.start_from is not None:
+        agent = load(block.start_from)
+        agent.rng.seed(block.seed + 2)
+        return agent
+    options = {"features": block.agent, **dict(block.learner)}
+    return make_learner(options.pop("kind", "sarsa"), block.spec.n_actions, options, block.seed + 2)
+
+
+def train_on(blocks: list[Block], agent: Any = None) -> Any:
+    """One learner carried through ``blocks`` in order (users one after another): a prior for new users."""
+    for block in blocks:
+        agent = agent if agent is not None else block_learner(block)
+        asyncio.run(_run(block, agent))
+    return agent
 
 
 def run_block(block: Block) -> list[dict[str, Any]]:
     return asyncio.run(_run(block))
 
 
-async def _run(block: Block) -> list[dict[str, Any]]:
+async def _run(block: Block, agent: Any = None) -> list[dict[str, Any]]:
     from sim_devices.device import SimArmDevice
     from sim_devices.user import SimulatedUser, UserProfile
     from sim_devices.world import SimEpisodes, UserWatches
@@ -51,8 +71,7 @@ async def _run(block: Block) -> list[dict[str, Any]]:
     user = SimulatedUser(spec, UserProfile(**dict(block.user_profile)), preference=block.preference,
                          seed=block.seed + 1, clock=clock.now)
     device = SimArmDevice(spec, seed=block.seed, backend=block.arm)
-    options = {"features": block.agent, **dict(block.learner)}
-    agent = make_learner(options.pop("kind", "sarsa"), spec.n_actions, options, block.seed + 2)
+    agent = agent if agent is not None else block_learner(block)
     loop = ControlLoop(device, agent, Task(spec), user, user, RollClassifier(), clock,
                        SimEpisodes(device.place_object, user, spec.n_objects, objects=block.objects),
                        observers=[UserWatches(user)], keep_records=None)

@@ -125,8 +125,12 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         summary = studies.paper_summary(rows)
         figures = studies.paper_figures(rows, out, seed=args.seed)
     elif name == "study":
+        variants = _variants(args.variants)
+        # Priors first, from held-out users, for the variants that start from one (into OUT/priors/VARIANT/).
+        priors = {v: studies.train_priors(v, out / "priors" / v, args.seed, episodes=episodes, arm=args.arm,
+                                          overrides=overrides) for v in studies.prior_variants(variants)}
         blocks = studies.study_blocks(args.users, args.seed, episodes=episodes, arm=args.arm,
-                                      variants=_variants(args.variants), overrides=overrides)
+                                      variants=variants, overrides=overrides, priors=priors)
         rows = studies.run(blocks, args.executor, progress, args.workers)
         summary = studies.study_summary(rows, args.seed)
         figures = studies.study_figures(summary, out)

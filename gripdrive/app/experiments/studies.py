@@ -140,6 +140,9 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "product-clean": {**_PRODUCT, "user": _CLEAN},
     "product-instant-clean": {**_PRODUCT, "user": _INSTANT + _CLEAN + (("dropout_rate", 0.0),)},
     # 6 grips x 3 objects with a slow, error-prone user.
+    # The product learner starting from a prior: a learner of the same kind carried through other simulated
+    # users (held out: drawn from another seed, see train_priors) — what a new user's hand could ship with.
+    "product-prior": {**_PRODUCT, "prior": True},
     "product-6x3-slow": {"spec": replace(_SIX_BY_THREE, step_reward=PRODUCT_STEP_REWARD),
                          "learner": _PRODUCT["learner"],
                          "user": (("gesture_delay_ticks", (4, 6)), ("press_delay_ticks", (7, 9)),
@@ -152,9 +155,34 @@ def variant_spec(variant: str, overrides: Overrides = Overrides()) -> TaskSpec:
     return overrides.spec(VARIANTS[variant].get("spec", TaskSpec()))
 
 
+PRIOR_SEED_OFFSET = 1_000_003  # the prior's users come from seed + this: none of the study's own users
+PRIOR_USERS = 30
+
+
+def prior_variants(variants: tuple[str, ...]) -> list[str]:
+    return [v for v in variants if VARIANTS[v].get("prior")]
+
+
+def train_priors(variant: str, out_dir: Path, seed: int = 0, users: int = PRIOR_USERS, episodes: int = 15,
+                 arm: str = "kinematic", overrides: Overrides = Overrides()) -> dict[str, str]:
+    """For each feature set, one learner carried through ``users`` held-out simulated users of ``variant``
+    (their blocks one after another), saved under ``out_dir``: agent → file."""
+    from ...learner import save
+    from .blocks import train_on
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    held_out = study_blocks(users, seed + PRIOR_SEED_OFFSET, episodes, arm, (variant,), overrides)
+    files = {}
+    for agent in AGENTS:
+        learner = train_on([b for b in held_out if b.agent == agent])
+        files[agent] = str(save(learner, out_dir / f"prior_{agent}.npz"))
+    return files
+
+
 def study_blocks(users: int, seed: int = 0, episodes: int = 15, arm: str = "kinematic",
-                 variants: tuple[str, ...] = DEFAULT_VARIANTS, overrides: Overrides = Overrides()
-                 ) -> list[Block]:
+                 variants: tuple[str, ...] = DEFAULT_VARIANTS, overrides: Overrides = Overrides(),
+                 priors: dict[str, dict[str, str]] | None = None) -> list[Block]:
+    """``priors``: variant → agent → learner file, for the variants that start from a prior."""
     rng = random.Random(seed)
     blocks = []
     for u in range(users):
@@ -167,10 +195,13 @@ def study_blocks(users: int, seed: int = 0, episodes: int = 15, arm: str = "kine
             pref = _preference(spec, vrng)
             objects = tuple(vrng.randrange(spec.n_objects) for _ in range(episodes))
             for agent in AGENTS:
+                start_from = (priors or {}).get(v, {}).get(agent)
+                if VARIANTS[v].get("prior") and start_from is None and priors is not None:
+                    raise ValueError(f"variant {v} needs a prior for {agent}")
                 blocks.append(Block(agent, objects, pref, seed=user_seed, study="study", variant=v, user=u,
                                     spec=spec, learner=VARIANTS[v].get("learner", ()) + overrides.learner,
                                     user_profile=profile + VARIANTS[v].get("user", ()) + overrides.user,
-                                    arm=arm))
+                                    arm=arm, start_from=start_from))
     return blocks
 
 
