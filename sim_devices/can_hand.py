@@ -17,7 +17,7 @@ import contextlib
 import logging
 import random
 import time
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 
 import can
@@ -59,7 +59,7 @@ FAULT_BITS = {FaultCode.ESTOP: Fault.ESTOP, FaultCode.WATCHDOG: Fault.WATCHDOG,
 # lateness under load (measured: benchmarks/can_faults.py).
 WATCHDOG_FIRES_S = DEVICE_WATCHDOG_S - 0.05
 
-APPLIED_KEPT = 100_000
+APPLIED_KEPT = 4096  # the newest applied commands kept (tests look at the last few): memory stays flat
 
 COMMAND_OF = {op: kind for kind, op in OPCODES.items()}  # the host's mapping, read the other way
 
@@ -95,9 +95,9 @@ class FirmwareEmulator:
         self.link = LinkFaults()
         self.limits = Limits(self.spec.n_grips, self.spec.positions)
         self.boot_count = 0
-        # (seq, opcode, arg) in the order applied; the older half dropped past APPLIED_KEPT, so a long emulated
-        # run's memory stays flat (it grew ~9 MB per 100k ticks)
-        self.applied: list[tuple[int, int, int]] = []
+        # (seq, opcode, arg) in the order applied, the newest APPLIED_KEPT: a long emulated run's memory stays
+        # flat (unbounded it grew ~9 MB per 100k ticks; halving a 100k list still swung by 3.6 MB)
+        self.applied: deque[tuple[int, int, int]] = deque(maxlen=APPLIED_KEPT)
         self.tx_count: Counter[str] = Counter()
         self.fault_log: list[tuple[float, FaultCode]] = []  # (time, code) of every latched fault
         self._silent_until = 0.0
@@ -295,8 +295,6 @@ class FirmwareEmulator:
         result = self._apply(op, arg)
         if result is Result.OK:
             self.applied.append((seq, int(op), arg))
-            if len(self.applied) > APPLIED_KEPT:
-                del self.applied[:APPLIED_KEPT // 2]
         self.last_seq = seq
         self._ack(seq, op, result)
         self._send_status()

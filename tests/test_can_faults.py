@@ -112,7 +112,7 @@ async def test_no_seq_is_reused_when_a_stale_status_arrives_right_after_the_wrap
         hand._on_status(dec.decode(can_id, data))
         state = await hand.select_grip(3)
         assert state.grip == 3 and emu.applied[-1] == (1, int(Opcode.SELECT_GRIP), 3)
-        assert [s for s, _, _ in emu.applied[-4:]] == [254, 255, 0, 1]
+        assert [s for s, _, _ in list(emu.applied)[-4:]] == [254, 255, 0, 1]
 
 
 async def test_a_new_host_continues_the_numbering_of_a_powered_hand():
