@@ -12,19 +12,14 @@ import time
 from pathlib import Path
 
 import pytest
+from canharness import at_tick, sim_user_loop
 
-from gripdrive.clock import RealClock
-from gripdrive.control import ControlLoop
 from gripdrive.devices import DeviceError, Fault
 from gripdrive.devices.can import CanHand
-from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, FaultCode, Kind, Opcode, Result, SimOp
-from gripdrive.sensing import RollClassifier
-from gripdrive.task import Task, TaskSpec
+from gripdrive.task import TaskSpec
 from sim_devices.emulator_port import EmulatorPort
 from sim_devices.slcan_link import SlcanLink
-from sim_devices.user import SimulatedUser, UserProfile
-from sim_devices.world import SimEpisodes, UserWatches
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -143,25 +138,15 @@ async def test_an_approach_over_slcan_each_done_command_acked_on_the_wire(link):
 async def test_fault_and_recovery_over_slcan_stop_clear_activate_home_and_no_stale(link):
     spec = TaskSpec()
     hand = host(link)
-    clock = RealClock()
-    user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
-    loop = ControlLoop(hand, SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2)), Task(spec), user, user,
-                       RollClassifier(), clock,
-                       SimEpisodes(EmulatorPort.of(hand).place_object, user, spec.n_objects, seed=3),
-                       rate_hz=50.0, observers=[UserWatches(user)])
-    n = [0]
-    orig = loop.tick
+    loop = sim_user_loop(hand, spec, rate_hz=50.0)
 
-    async def tick(now):
-        n[0] += 1
-        if n[0] == 10:
-            EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
-            end = time.monotonic() + 2
-            while not hand.last_state.faulted and time.monotonic() < end:
-                await asyncio.sleep(0.005)
-        await orig(now)
+    async def overcurrent():
+        EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+        end = time.monotonic() + 2
+        while not hand.last_state.faulted and time.monotonic() < end:
+            await asyncio.sleep(0.005)
 
-    loop.tick = tick
+    at_tick(loop, 10, overcurrent)
     try:
         records = await asyncio.wait_for(loop.run(2), 60)
     finally:

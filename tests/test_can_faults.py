@@ -6,19 +6,13 @@ import time
 
 import can
 import pytest
-from canharness import hand_and_emulator
+from canharness import at_tick, hand_and_emulator, sim_user_loop
 
-from gripdrive.clock import RealClock
-from gripdrive.control import ControlLoop
 from gripdrive.devices import DeviceError, Direction, Fault, Lifecycle
 from gripdrive.devices.can import CanHand
-from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import Decoder, Encoder, FaultCode, Kind, Opcode, Result, SimOp
-from gripdrive.sensing import RollClassifier
-from gripdrive.task import Task, TaskSpec
+from gripdrive.task import TaskSpec
 from sim_devices.emulator_port import EmulatorPort
-from sim_devices.user import SimulatedUser, UserProfile
-from sim_devices.world import SimEpisodes, UserWatches
 
 
 async def wait_for(predicate, timeout=2.0):
@@ -68,23 +62,13 @@ async def test_fault_mid_run_recovers_with_stop_clear_activate_home_and_no_stale
     spec = TaskSpec()
     async with hand_and_emulator(channel="gd-fault-recovery") as (hand, emu):
         spy = Spy("gd-fault-recovery")
-        clock = RealClock()
-        user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
-        loop = ControlLoop(hand, SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2)), Task(spec), user,
-                           user, RollClassifier(), clock, SimEpisodes(EmulatorPort.of(hand).place_object, user,
-                                                                     spec.n_objects, seed=3),
-                           rate_hz=100.0, observers=[UserWatches(user)])
-        n = [0]
-        orig = loop.tick
+        loop = sim_user_loop(hand, spec, rate_hz=100.0)
 
-        async def tick(now):
-            n[0] += 1
-            if n[0] == 12:
-                EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
-                await wait_for(lambda: hand.last_state.faulted)
-            await orig(now)
+        async def overcurrent():
+            EmulatorPort.of(hand).send(SimOp.INJECT_FAULT, int(FaultCode.OVERCURRENT))
+            await wait_for(lambda: hand.last_state.faulted)
 
-        loop.tick = tick
+        at_tick(loop, 12, overcurrent)
         try:
             records = await asyncio.wait_for(loop.run(3), 60)
         finally:

@@ -7,19 +7,13 @@ import asyncio
 import random
 
 import pytest
-from canharness import hand_and_emulator
+from canharness import at_tick, hand_and_emulator, sim_user_loop
 
-from gripdrive.clock import RealClock
-from gripdrive.control import ControlLoop
 from gripdrive.devices import CommandRejected, DeviceFault, Direction, Fault, GraspState, Lifecycle
 from gripdrive.devices.base import DeviceError
-from gripdrive.learner import AgentConfig, SarsaAgent
 from gripdrive.protocol import FaultCode, Kind, Opcode, SimOp
-from gripdrive.sensing import RollClassifier
-from gripdrive.task import Task, TaskSpec
+from gripdrive.task import TaskSpec
 from sim_devices.emulator_port import EmulatorPort
-from sim_devices.user import SimulatedUser, UserProfile
-from sim_devices.world import SimEpisodes, UserWatches
 
 
 async def wait_for(predicate, timeout=2.0):
@@ -133,24 +127,13 @@ async def test_button_presses_arrive_even_when_a_button_frame_is_lost():
 
 async def test_device_reboot_mid_episode_recovers_without_restarting_the_process():
     spec = TaskSpec()
-    task = Task(spec)
     async with hand_and_emulator() as (hand, emu):
-        clock = RealClock()
-        user = SimulatedUser(spec, UserProfile(), preference=(1, 3), seed=1, clock=clock.now)
-        agent = SarsaAgent(AgentConfig(n_actions=spec.n_actions, seed=2))
-        loop = ControlLoop(hand, agent, task, user, user, RollClassifier(), clock,
-                           SimEpisodes(EmulatorPort.of(hand).place_object, user, spec.n_objects, seed=3),
-                           rate_hz=100.0, observers=[UserWatches(user)])
-        n = [0]
-        orig = loop.tick
+        loop = sim_user_loop(hand, spec, rate_hz=100.0)
 
-        async def tick(now):
-            n[0] += 1
-            if n[0] == 15:
-                EmulatorPort.of(hand).send(SimOp.REBOOT)
-            await orig(now)
+        async def reboot():
+            EmulatorPort.of(hand).send(SimOp.REBOOT)
 
-        loop.tick = tick
+        at_tick(loop, 15, reboot)
         records = await asyncio.wait_for(loop.run(3), 60)
         assert hand.stats["reboots"] == 1
         assert [r.outcome for r in records].count("aborted") == 1
